@@ -141,6 +141,23 @@ def test_pure_step():
     assert r["rise_time"] == pytest.approx(rise, abs=1.5e-3)
 
 
+def test_flat_top_ripple_is_not_a_shuffle():
+    """An overshoot with a flat top and a ripple far below 5 % of the step, then a slow drift (a tip-out on
+    the engine-braking line, found in the MPC's campaign): one peak, no damping ratio.  Two maxima of that
+    top can round to the same height; each must not borrow the other's prominence."""
+    t = grid(FS)
+    delta = -2.26
+    tau = np.clip(t - T0, 0.0, None)
+    window = 0.5 * (np.tanh((tau - 0.3) / 0.03) - np.tanh((tau - 0.9) / 0.03))
+    top = 0.11 * window                                            # the overshoot: a flat top, 5 % of the step
+    ripple = 3e-3 * np.cos(2 * np.pi * 16.0 * tau) * window        # 16 Hz; after the 10 Hz low-pass ~0.02 %
+    drift = 0.06 * tau / (T_END - T0)                              # the braking line drifting
+    a = A_INIT + np.where(t >= T0, delta * (1 - np.exp(-tau / 0.08)) - top + ripple + drift, 0.0)
+    r = event_indices(t, a, T0)
+    assert math.isnan(r["damping_ratio"]) and math.isnan(r["shuffle_frequency_hz"]), r
+    assert 0.11 <= r["first_shuffle_pp"] < 0.2    # the top (0.11) over the drifting line is still the first swing
+
+
 def test_peak_jerk_of_ramp():
     t = grid(FS)
     slope, t_ramp, t_blend = 1.5, 2.0, 0.2  # m/s^3, s, s

@@ -237,6 +237,23 @@ def _band_energy(seg: np.ndarray, fs: float, band, taper_s: float | None) -> flo
 # --------------------------------------------------------------------------
 
 
+def _merge_shallow(x: np.ndarray, k: np.ndarray, prom: float) -> np.ndarray:
+    """Maxima k of x with neighbours merged where the dip between two is less than prom below the lower
+    one (the higher of the two is kept): what is left are maxima that a real swing separates."""
+    if k.size < 2:
+        return k
+    keep = [int(k[0])]
+    for j in k[1:]:
+        i = keep[-1]
+        dip = float(np.min(x[i:j + 1]))
+        if min(x[i], x[j]) - dip < prom:
+            if x[j] > x[i]:
+                keep[-1] = int(j)
+        else:
+            keep.append(int(j))
+    return np.asarray(keep, dtype=k.dtype)
+
+
 def _event_core(
     t: np.ndarray,
     a: np.ndarray,
@@ -324,6 +341,10 @@ def _event_core(
     pq = 1000.0 if prom > 0 else 0.0
     kmax, _ = _sig.find_peaks(xq, prominence=pq)
     kmin, _ = _sig.find_peaks(-xq, prominence=pq)
+    # the quantisation can give two maxima of a flat top the same height, and then each one's prominence
+    # reaches past the other; judged on x itself, the ripple between them is what it is
+    kmax = _merge_shallow(xs, kmax, prom)
+    kmin = _merge_shallow(-xs, kmin, prom)
     dt = 1.0 / fs
     if kmax.size == 0:
         out["first_shuffle_pp"] = 0.0
