@@ -223,16 +223,18 @@ def test_failed_solves_are_counted_and_fall_back_to_the_rate_limited_demand(veh,
     res = simulate(veh, load_scenario(scenario_path("tip_in_2nd")), controller=ctrl)
     h = ctrl.history()
     assert ctrl.n_solves == int(h["mpc"].sum()) > 400
-    assert ctrl.n_fallbacks == ctrl.n_solves
-    # OSQP stops at max_iter with "maximum iterations reached" or "solved inaccurate": neither is accepted
-    assert "solved" not in ctrl.solve_status_counts
+    # OSQP stops at max_iter with "maximum iterations reached" or "solved inaccurate": neither is accepted.
+    # One iteration from the warm start can still be a solution (a step whose optimum did not move).
+    n_ok = ctrl.solve_status_counts.get("solved", 0)
+    assert ctrl.n_fallbacks == ctrl.n_solves - n_ok == int(h["fallback"].sum())
+    assert ctrl.n_fallbacks > 0.95 * ctrl.n_solves
     assert sum(ctrl.solve_status_counts.values()) == ctrl.n_solves
     assert ctrl.solve_status_counts.get("maximum iterations reached", 0) > 0
-    assert bool(np.all(h["fallback"][h["mpc"]]))
+    assert not np.any(h["fallback"][~h["mpc"]])
     # the safe torque: the demand, rate-limited from the previously applied torque, within the bounds
     du = st.limits.torque_rate_max * st.horizon.dt
     u, T_d = np.asarray(res.u_command), h["demand"]
-    for k in np.flatnonzero(h["mpc"])[1:]:
+    for k in np.flatnonzero(h["fallback"])[1:]:
         want = min(max(T_d[k], u[k - 1] - du), u[k - 1] + du)
         assert u[k] == pytest.approx(min(max(want, h["lo"][k]), h["hi"][k]), abs=1e-12)
     assert np.isclose(np.abs(np.diff(u)), du).sum() >= 3   # the tip-in was rate limited (5 -> 80 N m)
@@ -254,7 +256,8 @@ def test_neutral_and_slipping_clutch_pass_the_demand_through(veh, content):
     h = ctrl.history()
     neutral = h["gear"] == 0
     assert neutral.any() and not h["mpc"][neutral].any()
-    passed = ~h["mpc"]
+    passed = np.array([s.startswith("pass-through") for s in h["status"]])
+    assert not (passed & (h["mpc"] | h["gap"])).any()
     np.testing.assert_allclose(np.asarray(res.u_command)[passed],
                                np.clip(h["demand"], h["lo"], h["hi"])[passed], atol=1e-12)
     assert any(s == "pass-through (clutch slipping)" for s in h["status"])
@@ -301,7 +304,7 @@ def _toml_with(tmp_path, old, new, count=1):
 
 
 BAD = [
-    ("twist_rate = 0.1 ", "twist = 0.1 ", "weights.twist", "unknown key"),
+    ("twist_rate = 0.05 ", "twist = 0.05 ", "weights.twist", "unknown key"),
     ("N = 30 ", "N = 0 ", "horizon.N", ">= 1"),
     ("eps_abs = 1e-5", "eps_abs = 0.0", "osqp.eps_abs", "> 0"),
     ('lower_bound = "closed_throttle"', 'lower_bound = "zero"', "limits.lower_bound", "closed_throttle"),
@@ -309,6 +312,8 @@ BAD = [
     ("torque_rate_max = 2000.0", "torque_rate_max = -5.0", "limits.torque_rate_max", "> 0"),
     ("check_termination = 3 ", 'check_termination = "3" ', "osqp.check_termination", "integer"),
     ("[osqp]", "[solver]", "solver", "unknown key"),
+    ("release_speed = 30.0", "release_speed = 5.0", "limits.release_speed", "slip_speed"),
+    ("traverse_speed = 1.0", "traverse_speed = -1.0", "backlash.traverse_speed", "> 0"),
 ]
 
 
@@ -324,7 +329,7 @@ def test_bad_settings_name_the_key(tmp_path, old, new, key, what):
 def test_no_output_weight_is_refused(tmp_path):
     p = tmp_path / "mpc.toml"
     p.write_text(SETTINGS.read_text().replace("shaft_torque = 1.0", "shaft_torque = 0.0")
-                 .replace("twist_rate = 0.1 ", "twist_rate = 0.0 "))
+                 .replace("twist_rate = 0.05 ", "twist_rate = 0.0 "))
     with pytest.raises(SpecError, match=r"weights\.twist_rate: .*fix:"):
         mpc.load_settings(p)
 
@@ -365,3 +370,54 @@ def test_minus_friction_floor_is_the_friction_table(veh, settings):
         lo, hi = ctrl.bounds(w)
         assert lo == pytest.approx(-t_fric_py(P, w, 90.0), abs=1e-9)
         assert hi == pytest.approx(float(_full_load(veh, w)), abs=1e-12)
+
+
+def test_gap_model_is_h_m_with_the_shaft_free(veh, content):
+    """The estimator's gap model: H_m's A with k = b = 0 (nothing depends on the position in the gap), and
+    the filter never corrects that position (no measurement sees it)."""
+    from drivesynth.models.reduced import reduce
+    from drivesynth.models.reduced.reduction import a_matrix
+
+    rm = reduce(veh)
+    assert content["model"]["alpha_backlash"] == veh.semi_axle.alpha_backlash > 0
+    for key, gd in content["gears"].items():
+        r = gd["ratio"]
+        A, A_gap = np.asarray(gd["A"]), np.asarray(gd["A_gap"])
+        np.testing.assert_allclose(A_gap, a_matrix(r, 0.0, 0.0, rm.J_1, rm.J_v_eq, rm.b_e, rm.B_p, rm.b_v_eq))
+        assert np.all(A_gap[:, 0] == 0.0)
+        # what the shaft adds: -T_sma / (r J_1) on omega_e, +T_sma / J_v on omega_v, T_sma = k a + b (w_e / r - w_v)
+        shaft = np.array([gd["k"], gd["b"] / r, -gd["b"]])
+        np.testing.assert_allclose(A[1] - A_gap[1], -shaft / (r * rm.J_1), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(A[2] - A_gap[2], shaft / rm.J_v_eq, rtol=1e-12, atol=1e-12)
+        M = np.asarray(gd["kalman_gain_gap"])
+        assert M.shape == (4, 2) and np.all(M[0] == 0.0) and np.all(np.isfinite(M))
+
+
+def _tip_out_1st(veh, settings, traverse):
+    """tip_out_2nd moved to 1st gear at 15 km/h on H_M: (event indices, backlash figures, controller)."""
+    from drivesynth.models.detailed.params import build_params
+    from drivesynth.verify.backlash import backlash_report
+    from drivesynth.verify.cases import modified_scenario
+
+    scen = modified_scenario(load_scenario(scenario_path("tip_out_2nd")), 1, 15.0, {})
+    ctrl = mpc.controller_from_gains(mpc.design(veh, _with(settings, **{"backlash.traverse": traverse})))
+    res = simulate(veh, scen, controller=ctrl)
+    return (event_indices(res.t, res["a_vehicle"], 1.0), backlash_report(res, build_params(veh), scen).figures(),
+            ctrl)
+
+
+def test_backlash_traverse_crosses_the_gap_instead_of_floating_in_it(veh, settings):
+    """Without the gap mode the estimator reads the gap as H_m's shaft twist (k x gap: hundreds of N m) and
+    the MPC holds the engine at its friction torque in the gap; with it, the traverse law crosses at about
+    traverse_speed and the QP takes the contact: the rise time meets the 0.35 s requirement, the impact
+    stays below the 3 rad/s one."""
+    e_on, bl_on, c_on = _tip_out_1st(veh, settings, True)
+    e_off, bl_off, c_off = _tip_out_1st(veh, settings, False)
+    assert c_off.history()["gap"].sum() == 0 and c_on.history()["gap"].sum() >= 3
+    assert bl_on["bl_crossings"] == bl_off["bl_crossings"] == 1.0
+    t_gap = 2 * veh.semi_axle.alpha_backlash / settings.backlash.traverse_speed
+    assert bl_on["bl_max_time_in_gap"] < 2.5 * t_gap < bl_off["bl_max_time_in_gap"], (bl_on, bl_off)
+    # nominal car: 0.22 s against 0.33 s (0.36-0.41 s, failing, over the campaign's spread of parts)
+    assert e_on["rise_time"] <= min(0.35, e_off["rise_time"] - 0.05), (e_on["rise_time"], e_off["rise_time"])
+    assert bl_on["bl_max_impact_speed"] < 3.0
+    assert e_on["first_shuffle_pp"] <= 0.6 * abs(e_on["delta"])

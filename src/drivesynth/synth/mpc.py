@@ -81,7 +81,27 @@ bounds.  H_m is the closed-clutch model and the controller sees only the two
 speeds: it acts only after |omega_e - r omega_v| <= ``slip_speed`` has held for
 ``engage_samples`` samples; while the clutch slips (launch, shift) the demand
 passes through (an MPC on a slipping clutch's speeds drove the engine to full
-load).  The estimator restarts on every take-over.
+load).  The estimator restarts on every take-over.  Once running, the MPC hands
+back only above ``release_speed`` (hysteresis: after a backlash impact in 1st gear
+r times the wheel-side twist rate reaches 10-15 rad/s at the engine; a slipping
+clutch gives 50-200 rad/s).
+
+The backlash (``[backlash]``, ``traverse = true``): H_m has none, so an estimator
+on H_m alone reads the gap traverse as shaft twist (k times the gap: hundreds of
+N m) and the MPC, believing the shaft already loaded, held the engine at its
+friction torque with the driveline floating in the gap (0.2 s in a 1st-gear
+tip-out: rise times 0.36-0.41 s over the campaign, against 0.35 s).  The estimator
+therefore carries the FSM of eqs. 13-17 with the design vehicle's half gap
+alpha_b: in contact (side +-1) its first state is H_m's twist alpha_t; a twist of
+the other sign opens the gap, the first state becomes the position in the gap
+(side alpha_b + alpha_t) and the prediction uses H_m with the shaft free (k = b = 0;
+its filter is the 3-state one of omega_e, omega_v, load, since no measurement sees
+the position); leaving [-alpha_b, alpha_b] is the contact on that side, the
+overshoot the new twist.  In the gap no QP is solved: the traverse law sets the
+engine torque that brings omega_e / r - omega_v to +-``traverse_speed`` (towards
+the contact the demand's shaft torque asks for) with time constant
+``traverse_time`` on the free engine side of H_m, in the bounds and the rate
+window; at the contact the QP sees the relative speed as twist rate and brakes it.
 
 Timing: ``history()["solve_us"]`` is the wall time of update + solve.  The osqp
 1.x Python wrapper's ``OSQP.update()`` and ``OSQP.solve()`` add about 35 us of
@@ -112,6 +132,7 @@ KIND = "mpc"
 DEFAULT_SETTINGS_REL = Path("controllers") / "settings" / "mpc.toml"
 DEFAULT_OUT_REL = Path("controllers") / "gains" / "mpc_default.json"
 REF_NAMES = ("T_e_demand",)
+GAP_STATUS = "gap traverse"   # history() status of a sample run by the backlash traverse law (no QP)
 
 # OSQP status values (osqp 1.x SolverStatus): only "solved" is accepted.
 OSQP_SOLVED = 1
@@ -149,7 +170,9 @@ class Limits(SpecModel):
         description='the lower engine-torque bound, "closed_throttle" or "minus_friction"')
     t_engine: Num = Field(description="the engine temperature in degC of the friction floor")
     torque_rate_max: Pos = Field(description="the engine-torque rate limit in N m/s")
-    slip_speed: Pos = Field(description="the clutch-slip detection threshold on |omega_e - r omega_v| in rad/s")
+    slip_speed: Pos = Field(description="the clutch-closed threshold on |omega_e - r omega_v| in rad/s (take-over)")
+    release_speed: Pos = Field(description="the clutch-slip threshold on |omega_e - r omega_v| in rad/s while the "
+                                           "MPC runs (>= slip_speed)")
     engage_samples: Annotated[Int, Field(ge=1)] = Field(
         description="the number of samples below slip_speed before the MPC takes over")
 
@@ -163,6 +186,9 @@ class Limits(SpecModel):
                 raise problem(f"gear {g} has no MPC (forward gears 1..5 only)",
                               "list forward gears 1..5 only; neutral and reverse pass the demand through",
                               got=self.gears, key="gears")
+        if self.release_speed < self.slip_speed:
+            raise problem("is below slip_speed (the hysteresis would run backwards)",
+                          "set release_speed >= slip_speed", got=self.release_speed, key="release_speed")
         if len(set(self.gears)) != len(self.gears):
             raise problem("lists a gear twice", "list each gear once", got=self.gears, key="gears")
         return self
@@ -181,6 +207,12 @@ class Estimator(SpecModel):
     load_noise: Pos = Field(description="the std of the road-load random walk per sample in N m")
     omega_e_noise: Pos = Field(description="the std of the omega_e measurement noise in rad/s")
     omega_v_noise: Pos = Field(description="the std of the omega_v measurement noise in rad/s")
+
+
+class Backlash(SpecModel):
+    traverse: bool = Field(description="the backlash-gap mode of the estimator and the traverse law, true or false")
+    traverse_speed: Pos = Field(description="the target relative speed across the gap in rad/s at the wheel")
+    traverse_time: Pos = Field(description="the time constant of the traverse law in s")
 
 
 class OSQPSettings(SpecModel):
@@ -207,6 +239,7 @@ class MPCSettings(SpecModel):
     limits: Limits = Field(description="the [limits] table")
     scaling: Scaling = Field(description="the [scaling] table")
     estimator: Estimator = Field(description="the [estimator] table")
+    backlash: Backlash = Field(description="the [backlash] table")
     osqp: OSQPSettings = Field(description="the [osqp] table")
 
 
@@ -259,28 +292,31 @@ def estimator_model(Ad, Bd, T_offset):
 
 
 def kalman_gain(F, G, H, est: Estimator, scale_xi, where="estimator"):
-    """Steady-state Kalman filter gain M (current-estimator form) of the augmented model, in physical units.
+    """Steady-state Kalman filter gain M (current-estimator form) of an augmented model, in physical units.
 
-    Process noise: torque_noise on the engine-torque input, load_noise on the road-load random walk;
-    measurement noise omega_e_noise, omega_v_noise.  Solved in scaled coordinates.
+    States: the driveline states then the road load (last); H selects the measured states (omega_e,
+    omega_v).  Process noise: torque_noise on the engine-torque input, load_noise on the road-load random
+    walk; measurement noise omega_e_noise, omega_v_noise.  Solved in scaled coordinates.
     """
+    n = F.shape[0]
+    scale_xi = np.asarray(scale_xi, float)
     S = np.diag(scale_xi)
-    Si = np.diag(1.0 / np.asarray(scale_xi))
-    Sy = np.diag([scale_xi[1], scale_xi[2]])
+    Si = np.diag(1.0 / scale_xi)
+    Sy = np.diag(H @ scale_xi)
     Fs = Si @ F @ S
     Hs = np.linalg.inv(Sy) @ H @ S
     gs = Si @ G
-    dn = np.zeros(4)
-    dn[3] = 1.0 / scale_xi[3]
+    dn = np.zeros(n)
+    dn[-1] = 1.0 / scale_xi[-1]
     Q = est.torque_noise ** 2 * np.outer(gs, gs) + est.load_noise ** 2 * np.outer(dn, dn)
-    R = np.diag([(est.omega_e_noise / scale_xi[1]) ** 2, (est.omega_v_noise / scale_xi[2]) ** 2])
+    R = np.diag([(est.omega_e_noise / Sy[0, 0]) ** 2, (est.omega_v_noise / Sy[1, 1]) ** 2])
     try:
         P = sla.solve_discrete_are(Fs.T, Hs.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise InputError(f"{where}: the Kalman filter's Riccati equation has no solution ({exc}); "
                          "fix: change the estimator noise levels") from None
     Ms = P @ Hs.T @ np.linalg.inv(Hs @ P @ Hs.T + R)
-    rho = max(abs(np.linalg.eigvals((np.eye(4) - Ms @ Hs) @ Fs)))
+    rho = max(abs(np.linalg.eigvals((np.eye(n) - Ms @ Hs) @ Fs)))
     if not rho < 1.0:
         raise InputError(f"{where}: the Kalman filter is not stable (spectral radius {rho:.4f}); "
                          "fix: change the estimator noise levels")
@@ -298,6 +334,7 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
     from drivesynth.models.detailed.crankshaft import t_fric_py
     from drivesynth.models.detailed.params import build_params
     from drivesynth.models.reduced import reduce
+    from drivesynth.models.reduced.reduction import a_matrix
 
     if not isinstance(settings, MPCSettings):
         settings = settings_from_dict(settings)
@@ -327,9 +364,18 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
         sc = s.scaling
         scale_xi = [sc.alpha_t, sc.omega_e, sc.omega_v, sc.torque * gm.ratio]
         M = kalman_gain(F, G, H, s.estimator, scale_xi, where=f"estimator (gear {g})")
+        # the backlash gap: the same driveline with the shaft free (k = b = 0); its first state is then the
+        # position in the gap, which no measurement sees, so its filter is the 3-state one of (omega_e, omega_v, d)
+        A_gap = a_matrix(gm.ratio, 0.0, 0.0, rm.J_1, rm.J_v_eq, rm.b_e, rm.B_p, rm.b_v_eq)
+        Ad_gap, Bd_gap = discretise(A_gap, B, dt)
+        Fg, Gg, cg, Hg = estimator_model(Ad_gap, Bd_gap, rm.T_offset)
+        M_gap = np.zeros((4, 2))
+        M_gap[1:] = kalman_gain(Fg[1:, 1:], Gg[1:], Hg[:, 1:], s.estimator, scale_xi[1:],
+                                where=f"estimator in the gap (gear {g})")
         gears[str(g)] = {
             "gear": g, "ratio": gm.ratio, "k": gm.k, "b": gm.b,
             "A": A, "B": B, "Ad": Ad, "Bd": Bd,
+            "A_gap": A_gap, "Ad_gap": Ad_gap, "Bd_gap": Bd_gap, "kalman_gain_gap": M_gap,
             "shaft_reference": shaft_reference_coefficients(gm.ratio, rm.J_1, rm.J_v_eq, c_e, rm.b_v_eq,
                                                             rm.T_offset),
             "kalman_gain": M,
@@ -342,13 +388,14 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
         "vehicle": vehicle_block(veh), "settings": s.model_dump(mode="json"), "dt": dt,
         "model": {"source": "H_m (drivesynth.models.reduced.reduce)", "T_offset": rm.T_offset, "b_e": rm.b_e,
                   "B_p": rm.B_p, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq, "b_v_eq": rm.b_v_eq, "T_roll": rm.T_roll,
-                  "air_coef": rm.air_coef,
+                  "air_coef": rm.air_coef, "alpha_backlash": float(veh.semi_axle.alpha_backlash),
                   "states": ["alpha_t", "omega_e", "omega_v"], "inputs": ["T_e", "T_load"],
                   "estimator_states": ["alpha_t", "omega_e", "omega_v", "T_load"],
                   "measurements": ["omega_e", "omega_vehicle"]},
         "limits": {"full_load_speed": fl_w, "full_load_torque": fl_T, "floor_speed": fr_w, "floor_torque": floor_T,
                    "lower_bound": s.limits.lower_bound, "torque_rate_max": s.limits.torque_rate_max,
                    "torque_step_max": s.limits.torque_rate_max * dt, "slip_speed": s.limits.slip_speed,
+                   "release_speed": s.limits.release_speed,
                    "engage_samples": s.limits.engage_samples},
         "gears": gears,
     }
@@ -551,6 +598,7 @@ class MPCController:
         self.u_max = float(self._fl_T.max())
         self.du_max = float(lim["torque_rate_max"]) * self.dt
         self.slip_speed = float(lim["slip_speed"])
+        self.release_speed = float(lim.get("release_speed", self.slip_speed))
         self.engage_samples = int(lim["engage_samples"])
         m = data["model"]
         self.model = m
@@ -564,6 +612,19 @@ class MPCController:
             self.est[g] = {"F": F, "G": G, "c": c, "H": H, "M": np.asarray(gd["kalman_gain"], float),
                            "ref": np.asarray(gd["shaft_reference"], float), "r": float(gd["ratio"]),
                            "k": float(gd["k"]), "b": float(gd["b"])}
+            if "Ad_gap" in gd:
+                Fg, Gg, cg, _ = estimator_model(np.asarray(gd["Ad_gap"], float), np.asarray(gd["Bd_gap"], float),
+                                                self.T_offset)
+                self.est[g].update({"F_gap": Fg, "G_gap": Gg, "c_gap": cg,
+                                    "M_gap": np.asarray(gd["kalman_gain_gap"], float),
+                                    "A_gap": np.asarray(gd["A_gap"], float)})
+        bl = s.backlash
+        self.alpha_b = float(m.get("alpha_backlash", 0.0))
+        self.gap_mode = bool(bl.traverse) and self.alpha_b > 0.0 and all("F_gap" in e for e in self.est.values())
+        self.traverse_speed = float(bl.traverse_speed)
+        self.traverse_time = float(bl.traverse_time)
+        # the longest plausible traverse: 5 x the gap crossed at traverse_speed
+        self.gap_samples_max = int(math.ceil(5.0 * 2.0 * self.alpha_b / self.traverse_speed / self.dt))
         self.reset()
 
     # -- protocol ------------------------------------------------------------
@@ -577,6 +638,9 @@ class MPCController:
         self._xi = None            # corrected estimate x(k|k) = (alpha_t, omega_e, omega_v, T_load)
         self._xi_pred = None       # predicted estimate x(k|k-1)
         self._u_prev = None        # the torque applied at the previous sample
+        self._side = 1             # backlash: +1 drive contact, -1 coast contact, 0 in the gap
+        self.n_gap_samples = 0     # samples run by the traverse law
+        self._gap_run = 0          # consecutive samples in the gap
         self._locked = 0           # consecutive samples with the clutch judged closed
         self._locked_gear = None
         self._log = {k: [] for k in ("t", "gear", "u", "lo", "hi", "demand", "status", "iter", "solve_us",
@@ -595,7 +659,38 @@ class MPCController:
         we, wv = float(y[0]), float(y[1])
         Tref = float(e["ref"] @ np.array([T, we, wv, d, 1.0]))
         alpha = (Tref - e["b"] * (we / e["r"] - wv)) / e["k"]
+        self._side = 1 if alpha >= 0.0 else -1
         return np.array([alpha, we, wv, d])
+
+    def _backlash_transitions(self):
+        """The estimator's backlash FSM, after each correction.  In contact (side s = +-1) the first state is
+        H_m's shaft twist alpha_t; a twist of the other sign means the shaft unloaded and the gap opened:
+        the first state becomes the position in the gap, s alpha_b + alpha_t (the gap runs over
+        [-alpha_b, alpha_b], alpha_b the vehicle's half gap at the wheel).  In the gap, leaving
+        [-alpha_b, alpha_b] is the contact on that side, with the overshoot as the new twist."""
+        xi, ab = self._xi, self.alpha_b
+        if self._side != 0 and self._side * xi[0] < 0.0:
+            xi[0] = self._side * ab + xi[0]
+            self._side = 0
+        if self._side == 0 and abs(xi[0]) > ab:
+            self._side = 1 if xi[0] > 0.0 else -1
+            xi[0] -= self._side * ab
+
+    def _traverse(self, g, y, T_d, lo, hi, up):
+        """The gap-traverse law: the engine torque that brings the relative speed omega_e / r - omega_v to
+        +-traverse_speed (towards the contact the demand's shaft torque asks for) with time constant
+        traverse_time, from H_m with the shaft free (the gap model); clipped to the bounds and rate window."""
+        e = self.est[g]
+        xi = self._xi
+        Tref = float(e["ref"] @ np.array([T_d, xi[1], xi[2], xi[3], 1.0]))
+        target = self.traverse_speed if Tref >= 0.0 else -self.traverse_speed
+        r = e["r"]
+        v_rel = float(y[0]) / r - float(y[1])
+        A, x = e["A_gap"], xi[:3]
+        dwv = float(A[2] @ x) - xi[3] / float(self.model["J_v_eq"])
+        dwe_want = r * ((target - v_rel) / self.traverse_time + dwv)
+        T = self.T_offset + (dwe_want - float(A[1] @ x)) * float(self.model["J_1"])
+        return min(max(T, max(lo, up - self.du_max)), min(hi, up + self.du_max))
 
     def road_load(self, omega_v):
         """H_m's flat-road load at wheel speed omega_v: (T_roll + c_air omega_v^2) sign(omega_v)."""
@@ -627,7 +722,11 @@ class MPCController:
         if g not in self.qps:
             why = "pass-through (no MPC in this gear)"
             self._locked = 0
-        elif abs(float(y[0]) - self.est[g]["r"] * float(y[1])) > self.slip_speed:
+        elif (abs(float(y[0]) - self.est[g]["r"] * float(y[1]))
+              > (self.release_speed if self._gear == g else self.slip_speed)
+              and not (self._gear == g and self._side == 0 and self._gap_run < self.gap_samples_max)):
+            # (in the gap the engine runs ahead of the wheels by design, r * traverse_speed at the engine:
+            # that is a slip only when the traverse takes far longer than the gap should)
             why = "pass-through (clutch slipping)"
             self._locked = 0
         else:
@@ -647,7 +746,16 @@ class MPCController:
             self._gear = g
         e = self.est[g]
         xp = self._xi_pred
-        self._xi = xi = xp + e["M"] @ (np.asarray(y, float)[:2] - xp[1:3])
+        M = e["M_gap"] if self._side == 0 else e["M"]
+        self._xi = xi = xp + M @ (np.asarray(y, float)[:2] - xp[1:3])
+        if self.gap_mode:
+            self._backlash_transitions()
+            self._gap_run = self._gap_run + 1 if self._side == 0 else 0
+            if self._side == 0:
+                self.n_gap_samples += 1
+                u = self._traverse(g, y, T_d, lo, hi, up)
+                self._record(t, g, u, lo, hi, T_d, GAP_STATUS, 0, 0.0, False)
+                return u
         u0, st, name, it, us, _ = self.solve_qp(g, xi, T_d, up, y[0])
         self.n_solves += 1
         self.solve_status_counts[name] = self.solve_status_counts.get(name, 0) + 1
@@ -665,7 +773,10 @@ class MPCController:
         self._u_prev = ua
         if self._gear is not None and self._xi is not None:
             e = self.est[self._gear]
-            self._xi_pred = e["F"] @ self._xi + e["G"] * ua + e["c"]
+            if self._side == 0:
+                self._xi_pred = e["F_gap"] @ self._xi + e["G_gap"] * ua + e["c_gap"]
+            else:
+                self._xi_pred = e["F"] @ self._xi + e["G"] * ua + e["c"]
 
     def step(self, t, y, ref, gear=1):
         u = self.output(t, y, ref, gear)
@@ -688,11 +799,14 @@ class MPCController:
 
     def history(self) -> dict:
         """Per sample since :meth:`reset`: t, gear, command u, bounds lo / hi, demand, solver status (strings;
-        "pass-through (...)" where no QP was solved), iterations, time of update + solve [us] and fallback
-        flag, as numpy arrays (status as a list)."""
+        "pass-through (...)" or "gap traverse" where no QP was solved), iterations, time of update + solve [us]
+        and fallback flag, as numpy arrays (status as a list); ``mpc`` flags the samples with a QP solve,
+        ``gap`` those of the backlash traverse law."""
         out = {k: np.asarray(v) for k, v in self._log.items() if k != "status"}
         out["status"] = list(self._log["status"])
-        out["mpc"] = np.array([not st.startswith("pass-through") for st in self._log["status"]], bool)
+        out["gap"] = np.array([st == GAP_STATUS for st in self._log["status"]], bool)
+        out["mpc"] = np.array([not (st.startswith("pass-through") or st == GAP_STATUS) for st in self._log["status"]],
+                              bool)
         return out
 
     def estimate(self):
