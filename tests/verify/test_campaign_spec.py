@@ -42,7 +42,7 @@ def test_default_campaign_has_500_cases_and_every_class():
     classes = {c.scenario_class for c in cases}
     assert {"tip_in", "tip_out", "tip_out_tip_in", "launch", "upshift", "downshift", "slope_start",
             "brake"} <= classes
-    assert {c.controller for c in cases} == {"open_loop", "damper", "lqr"}
+    assert {c.controller for c in cases} == {"open_loop", "damper", "lqr", "mpc"}
     ids = [c.case_id for c in cases]
     assert len(set(ids)) == len(ids)
     assert [c.index for c in cases] == list(range(len(cases)))
@@ -50,7 +50,7 @@ def test_default_campaign_has_500_cases_and_every_class():
 
 def test_ci_campaign_is_small_and_loads():
     cases = expand(load_campaign(campaign_path("ci")))
-    assert 10 <= len(cases) <= 60
+    assert 10 <= len(cases) <= 80
 
 
 def test_seeds_per_plant_sample_shared_by_controllers(tmp_path):
