@@ -158,6 +158,39 @@ def test_flat_top_ripple_is_not_a_shuffle():
     assert 0.11 <= r["first_shuffle_pp"] < 0.2    # the top (0.11) over the drifting line is still the first swing
 
 
+def test_damping_of_a_noisy_shuffle_is_not_biased_by_noise_peaks(monkeypatch):
+    """A zeta = 0.1 shuffle under white noise whose low-passed level is 3 % of the step (the noisy-sensor
+    closed loops of the campaigns): the noise peaks above 5 % of the step would enter the decrement and read
+    zeta about half the truth; with the pre-event noise floor the median over 40 draws is within 10 %."""
+    import drivesynth.verify.indices as I
+
+    t = grid(FS)
+
+    def median_zeta():
+        rng = np.random.default_rng(7)
+        z = [event_indices(t, shuffle_step(t, 1.0, zeta=0.1) + 0.2 * rng.standard_normal(t.size), T0)["damping_ratio"]
+             for _ in range(40)]
+        return float(np.nanmedian(z))
+
+    assert 0.08 <= median_zeta() <= 0.11     # 0.09-0.097 over seeds 0-5: peaks near the floor still lean low
+    monkeypatch.setattr(I, "NOISE_SIGMAS", 0.0)
+    assert median_zeta() < 0.07              # 0.045-0.063: the bias the noise floor removes
+    # and a noise-free trace is untouched (its pre-event window is flat)
+    r = event_indices(t, shuffle_step(t, 1.0, zeta=0.1), T0)
+    assert r["damping_ratio"] == pytest.approx(0.1, rel=0.02)
+
+
+def test_slow_wander_has_no_shuffle_damping():
+    """Peaks 1.4 s apart (0.7 Hz, below the 1-10 Hz shuffle band) give their frequency but no damping ratio:
+    there is no decrement per shuffle period to measure."""
+    t = grid(FS)
+    r = event_indices(t, shuffle_step(t, 1.0, zeta=0.05, fd=0.7), T0)
+    assert r["shuffle_frequency_hz"] == pytest.approx(0.7, rel=0.05)
+    assert math.isnan(r["damping_ratio"])
+    r = event_indices(t, shuffle_step(t, 1.0, zeta=0.05, fd=0.7), T0, band=None)   # no band: measured
+    assert 0.03 < r["damping_ratio"] < 0.08
+
+
 def test_peak_jerk_of_ramp():
     t = grid(FS)
     slope, t_ramp, t_blend = 1.5, 2.0, 0.2  # m/s^3, s, s

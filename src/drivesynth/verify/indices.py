@@ -69,6 +69,10 @@ _RENAMED = {"vdv": "event_vdv", "peak_jerk": "event_peak_jerk"}
 PRE_WINDOW = 0.2  # s, a0 estimation window before t0
 SS_WINDOW = 0.5  # s, a_ss estimation window at the end of the event window
 SETTLING_BAND = 0.05  # fraction of |delta|
+NOISE_SIGMAS = 5.0  # shuffle peaks must also clear this many standard deviations of the tail's noise
+NOISE_TAIL_MIN_WINDOW = 2.0  # s, event windows at least this long also estimate the noise in their tail
+NOISE_MAX_FRACTION = 0.02  # a tail within this fraction of |delta| (1 sigma) is noise ...
+NOISE_MAX_SWING = 0.5  # ... and so is one whose floor stays below this fraction of the largest swing after t90
 
 
 # --------------------------------------------------------------------------
@@ -334,7 +338,24 @@ def _event_core(
     xs = x[k90w:]
     if xs.size < 3:
         return out
-    prom = peak_threshold * mag
+    # peaks of noise are not a shuffle: in event windows of NOISE_TAIL_MIN_WINDOW or more the threshold is
+    # also NOISE_SIGMAS x the standard deviation of the detrended low-passed acceleration over the
+    # steady-state window at the end, where the event no longer moves it (sensor noise passed by a closed
+    # loop, road).  A noise-free trace has ~0 there and keeps peak_threshold |delta|; a residual shuffle in
+    # the tail only raises the floor above its own last peaks, which leaves the decrement of an exponential
+    # decay unchanged.  Shorter windows (braking's 0.5-1.7 s) end inside the shuffle: no floor.  The
+    # window before t0 is no noise reference either: it holds the previous event's tail, and a closed
+    # loop pinned at a torque limit there passes less noise than at the new operating point.
+    # A tail is taken for noise when it is small against the step (1 sigma at most NOISE_MAX_FRACTION |delta|:
+    # a sine that small stays under the 5 % threshold anyway) or against the response's largest swing (its
+    # floor under NOISE_MAX_SWING of it); otherwise it is a swing that matters (an undamped or growing
+    # shuffle: 5 sigma of a sine is 3.5 times its amplitude) and there is no floor.
+    noise = 0.0
+    if tw[-1] - tw[0] >= NOISE_TAIL_MIN_WINDOW and i1 - iss >= 10 and xs.size:
+        noise = float(np.std(_sig.detrend(a_f[iss:i1])))
+        if not (noise <= NOISE_MAX_FRACTION * mag or NOISE_SIGMAS * noise <= NOISE_MAX_SWING * float(np.max(np.abs(xs)))):
+            noise = 0.0
+    prom = max(peak_threshold * mag, NOISE_SIGMAS * noise)
     # quantise to prom/1000 so that rounding-level wiggles on flat stretches
     # are not local extrema (keeps find_peaks' prominence search cheap)
     xq = np.round(xs * (1000.0 / prom)) if prom > 0 else xs
@@ -366,7 +387,10 @@ def _event_core(
         out["shuffle_frequency_hz"] = float((pos.size - 1) / (tp[-1] - tp[0]))
         with np.errstate(divide="ignore", invalid="ignore"):
             d1 = float(np.mean(np.log(val[:-1] / val[1:])))
-        if math.isfinite(d1):
+        # a damping ratio of the shuffle only from peaks at a shuffle's pace: peaks slower than the shuffle
+        # band (a drift, an estimator wandering under noise) have no decrement per shuffle period
+        in_band = band is None or band[0] <= out["shuffle_frequency_hz"] <= band[1]
+        if math.isfinite(d1) and in_band:
             out["damping_ratio"] = d1 / math.sqrt(4.0 * math.pi**2 + d1 * d1)
     return out
 
@@ -397,11 +421,17 @@ def event_indices(
     t0 : event time (s).
     window : event window length after ``t0`` (s); default: to the trace end.
     fc : cut-off of the zero-phase low-pass (Hz), see :func:`lowpass_zero_phase`.
-    band : shuffle band (Hz) for ``shuffle_band_energy``.
+    band : shuffle band (Hz) for ``shuffle_band_energy``; a damping ratio is
+        given only for peaks whose frequency lies in it.
     min_delta : below this ``|delta|`` (m/s^2) the normalised indices are NaN.
     peak_threshold : extrema of ``x = (a_f - a_ss) sign(delta)`` whose
         prominence is below ``peak_threshold * |delta|`` are ignored (the
-        zero-phase low-pass alone overshoots a step by 3.4 %).
+        zero-phase low-pass alone overshoots a step by 3.4 %), and so are those
+        below ``NOISE_SIGMAS`` (5) standard deviations of the detrended ``a_f``
+        over the steady-state window at the end, in windows of 2 s or more and
+        when that deviation is within 2 % of ``|delta|`` or the floor below half
+        the largest swing (sensor or road noise: its peaks would otherwise enter the logarithmic
+        decrement and bias the damping low).
     energy_taper : taper length (s) of the Tukey window used for
         ``shuffle_band_energy``; None uses a Hann window over the whole event
         window (which all but hides a shuffle at the start of a long window).
@@ -414,7 +444,7 @@ def event_indices(
     maximum), ``shuffle_frequency_hz`` (from the mean spacing of the positive
     peaks of ``x``), ``damping_ratio`` (mean logarithmic decrement of
     successive positive peaks, ``zeta = d/sqrt(4 pi^2 + d^2)``; NaN with
-    fewer than 2 peaks), ``settling_time`` (s after t0, last exit of
+    fewer than 2 peaks or a peak frequency outside ``band``), ``settling_time`` (s after t0, last exit of
     ``|a_f - a_ss|`` from 5 % of ``|delta|``; NaN when not settled in the
     window), ``overshoot`` (``max x / |delta|``), ``shuffle_band_energy``
     (m^2/s^3, see docs/indices.md), ``vdv`` (m/s^1.75, Wd over the window),
