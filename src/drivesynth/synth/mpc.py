@@ -685,7 +685,7 @@ class MPCController:
         Tref = float(e["ref"] @ np.array([T_d, xi[1], xi[2], xi[3], 1.0]))
         target = self.traverse_speed if Tref >= 0.0 else -self.traverse_speed
         r = e["r"]
-        v_rel = float(y[0]) / r - float(y[1])
+        v_rel = float(xi[1]) / r - float(xi[2])      # the filtered speeds (raw crank-speed jitter x r J_1 / tau)
         A, x = e["A_gap"], xi[:3]
         dwv = float(A[2] @ x) - xi[3] / float(self.model["J_v_eq"])
         dwe_want = r * ((target - v_rel) / self.traverse_time + dwv)
