@@ -102,6 +102,9 @@ engine torque that brings omega_e / r - omega_v to +-``traverse_speed`` (towards
 the contact the demand's shaft torque asks for) with time constant
 ``traverse_time`` on the free engine side of H_m, in the bounds and the rate
 window; at the contact the QP sees the relative speed as twist rate and brakes it.
+The gap belongs to the vehicle, not to H_m: closed around H_m itself (``simulate(...,
+model="Hm")``) the gap mode is a model mismatch by design (H_m's shaft is loaded
+where the estimator sees a gap); ``traverse = false`` gives the MPC of H_m alone.
 
 Timing: ``history()["solve_us"]`` is the wall time of update + solve.  The osqp
 1.x Python wrapper's ``OSQP.update()`` and ``OSQP.solve()`` add about 35 us of
