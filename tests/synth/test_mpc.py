@@ -314,6 +314,7 @@ BAD = [
     ("[osqp]", "[solver]", "solver", "unknown key"),
     ("release_speed = 30.0", "release_speed = 5.0", "limits.release_speed", "slip_speed"),
     ("traverse_speed = 1.0", "traverse_speed = -1.0", "backlash.traverse_speed", "> 0"),
+    ("delay = 0 ", "delay = -1 ", "horizon.delay", ">= 0"),
 ]
 
 
@@ -421,3 +422,62 @@ def test_backlash_traverse_crosses_the_gap_instead_of_floating_in_it(veh, settin
     assert e_on["rise_time"] <= min(0.35, e_off["rise_time"] - 0.05), (e_on["rise_time"], e_off["rise_time"])
     assert bl_on["bl_max_impact_speed"] < 3.0
     assert e_on["first_shuffle_pp"] <= 0.6 * abs(e_on["delta"])
+
+
+DELAY_CAMPAIGN = """
+[campaign]
+name = "mpc_delay"
+description = "The MPC with and without delay compensation on an ECU with one sample of actuator delay"
+seed = 20260501
+vehicle = "{veh}"
+requirements = ["default"]
+
+[controllers]
+design0 = "{g0}"
+design1 = "{g1}"
+
+[scenarios.tip_out_tip_in]
+file = "tip_out_tip_in_2nd"
+class = "tip_out_tip_in"
+
+[[sweep]]
+name = "delay"
+controllers = ["design0", "design1"]
+scenarios = ["tip_out_tip_in"]
+points = [[2, 40.0], [3, 50.0]]
+draws = 8
+
+[sweep.random]
+"body.M_v" = {{ uniform = [1100.0, 1450.0] }}
+
+[sweep.sensors]
+noise_omega_e = 0.5
+noise_omega_vehicle = 0.02
+quant_omega_e = 0.1
+delay = 1
+"""
+
+
+def test_delay_compensation_on_an_ecu_with_one_sample_of_delay(tmp_path, veh, settings):
+    """The default campaign's delay sweep (one sample of actuator delay, noisy sensors) with the MPC
+    designed without (horizon.delay = 0) and with (= 1) the delay in its prediction: unmodelled, the
+    delay leaves noisy tails under-damped (zeta 0.045 measured); compensated, every case passes."""
+    from drivesynth.spec import default_vehicle_path
+    from drivesynth.synth.gains import write_gain_file
+    from drivesynth.verify.run import verify_campaign
+    from drivesynth.verify.verdicts import evaluate_all
+
+    paths = {}
+    for d in (0, 1):
+        paths[d] = write_gain_file(tmp_path / f"mpc_d{d}.json", mpc.design(veh, _with(settings, **{"horizon.delay": d})))
+    camp = tmp_path / "delay.toml"
+    camp.write_text(DELAY_CAMPAIGN.format(veh=default_vehicle_path(), g0=paths[0], g1=paths[1]))
+    v = verify_campaign(camp, write=False, workers=1, progress=False)
+    zeta = {}
+    for name in ("design0", "design1"):
+        rows = [r for r in v.rows if r["controller"] == name]
+        verdicts = {x["id"]: x for x in evaluate_all(v.requirements, rows)}
+        zeta[name] = verdicts["shuffle_damping"]
+        assert all(x["verdict"] in ("pass", "no_cases") for k, x in verdicts.items() if k != "shuffle_damping"), name
+    assert zeta["design1"]["verdict"] == "pass", zeta["design1"]
+    assert zeta["design0"]["worst_value"] < 0.08 < zeta["design1"]["worst_value"]

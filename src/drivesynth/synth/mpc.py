@@ -102,6 +102,14 @@ engine torque that brings omega_e / r - omega_v to +-``traverse_speed`` (towards
 the contact the demand's shaft torque asks for) with time constant
 ``traverse_time`` on the free engine side of H_m, in the bounds and the rate
 window; at the contact the QP sees the relative speed as twist rate and brakes it.
+Actuator delay (``horizon.delay`` = d samples, the ECU's torque path): the QP's
+first move acts d samples late, so the QP starts from the estimate propagated
+over the d commands still in the path (H_m in contact) and rate-limits against
+the last of them.  It must match the ECU: on the default campaign's delay sweep
+(d = 1, noisy sensors) the d = 0 design leaves tails at zeta 0.045 and the d = 1
+design passes; the d = 1 design on an ECU without delay overshoots (first
+peak-to-peak up to 0.72 of the step against 0.6).
+
 The gap belongs to the vehicle, not to H_m: closed around H_m itself (``simulate(...,
 model="Hm")``) the gap mode is a model mismatch by design (H_m's shaft is loaded
 where the estimator sees a gap); ``traverse = false`` gives the MPC of H_m alone.
@@ -149,6 +157,8 @@ OSQP_SOLVED = 1
 class Horizon(SpecModel):
     N: Annotated[Int, Field(ge=1, le=200)] = Field(description="the horizon length in samples (1..200)")
     dt: Pos = Field(description="the sample time in s")
+    delay: Annotated[Int, Field(ge=0, le=10)] = Field(
+        description="the actuator delay in samples that the prediction compensates (0..10)")
 
 
 class Weights(SpecModel):
@@ -626,6 +636,7 @@ class MPCController:
         self.gap_mode = bool(bl.traverse) and self.alpha_b > 0.0 and all("F_gap" in e for e in self.est.values())
         self.traverse_speed = float(bl.traverse_speed)
         self.traverse_time = float(bl.traverse_time)
+        self.delay = int(s.horizon.delay)
         # the longest plausible traverse: 5 x the gap crossed at traverse_speed
         self.gap_samples_max = int(math.ceil(5.0 * 2.0 * self.alpha_b / self.traverse_speed / self.dt))
         self.reset()
@@ -641,6 +652,7 @@ class MPCController:
         self._xi = None            # corrected estimate x(k|k) = (alpha_t, omega_e, omega_v, T_load)
         self._xi_pred = None       # predicted estimate x(k|k-1)
         self._u_prev = None        # the torque applied at the previous sample
+        self._cmds = []            # the last horizon.delay commands, oldest first (still in the actuator path)
         self._side = 1             # backlash: +1 drive contact, -1 coast contact, 0 in the gap
         self.n_gap_samples = 0     # samples run by the traverse law
         self._gap_run = 0          # consecutive samples in the gap
@@ -718,6 +730,21 @@ class MPCController:
         return float(x[0]) * q.s_u, st, name, it, us, np.asarray(x) * q.s_u
 
     def output(self, t, y, ref, gear=1):
+        u = self._output(t, y, ref, gear)
+        if self.delay > 0:
+            self._cmds.append(u)
+            del self._cmds[:-self.delay]
+        return u
+
+    def _delayed_start(self, e, xi):
+        """The estimate propagated over the commands still in the actuator path (horizon.delay samples of
+        H_m in contact), and the last of them: where the QP's first move will act, and the torque before it."""
+        x = xi
+        for u in self._cmds:
+            x = e["F"] @ x + e["G"] * u + e["c"]
+        return x, self._cmds[-1]
+
+    def _output(self, t, y, ref, gear=1):
         T_d = float(np.atleast_1d(ref)[0])
         lo, hi = self.bounds(y[0])
         g = None if gear is None else int(gear)
@@ -759,7 +786,11 @@ class MPCController:
                 u = self._traverse(g, y, T_d, lo, hi, up)
                 self._record(t, g, u, lo, hi, T_d, GAP_STATUS, 0, 0.0, False)
                 return u
-        u0, st, name, it, us, _ = self.solve_qp(g, xi, T_d, up, y[0])
+        xq = xi
+        if self.delay > 0 and len(self._cmds) == self.delay:
+            xq, up = self._delayed_start(e, xi)
+            up = min(max(up, lo), hi)
+        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d, up, y[0])
         self.n_solves += 1
         self.solve_status_counts[name] = self.solve_status_counts.get(name, 0) + 1
         fb = not (st == OSQP_SOLVED and math.isfinite(u0))
