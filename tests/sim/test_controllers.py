@@ -61,6 +61,30 @@ def test_compiled_python_and_reference_run_the_same_law(veh, delay):
     assert a.u_command.max() <= lin.u_max and a.u_command.min() >= lin.u_min
 
 
+def test_speed_dependent_upper_limit_is_the_same_on_every_path(veh):
+    """A full-load-like curve as the upper limit: the compiled loop interpolates it at the measured engine
+    speed every sample, exactly as the Python law does; where it binds the command sits on the curve."""
+    scen = load_scenario(scenario_path("tip_in_2nd"))
+    w = np.array([100.0, 200.0, 300.0, 400.0])
+    T = np.array([30.0, 50.0, 40.0, 60.0])   # binding: the tip-in asks for 80 N m at ~240-300 rad/s
+    ff = lambda: LinearController.static_gain([[0.0, 0.0, 1.0]], u_min=0.0, u_max=120.0,
+                                              u_max_curve=(w, T))   # T_e = demand, clipped
+    a = simulate(veh, scen, controller=ff())
+    b = simulate(veh, scen, controller=_PythonOnly(ff()))
+    np.testing.assert_array_equal(a.u_command, b.u_command)
+    # the limit at the sampled engine speed (no sensor noise: the measured speed is the state)
+    k = np.arange(a.u_command.size)
+    we = np.interp(k * scen.dt, a.t, a["omega_e"])
+    lim = np.interp(we, w, T)
+    dem = np.asarray(scen.sample_inputs(k.size)["T_e"], float)
+    bound = dem > lim + 1.0
+    assert bound.sum() > 100
+    np.testing.assert_allclose(a.u_command[bound], lim[bound], atol=1e-6)
+    np.testing.assert_allclose(a.u_command[~bound], np.minimum(dem, lim)[~bound], atol=1e-6)
+    with pytest.raises(ValueError, match="u_max_curve"):
+        LinearController.static_gain([[0.0, 0.0, 1.0]], u_max_curve=([2.0, 1.0], [1.0, 2.0]))
+
+
 def test_delay_shifts_the_command(veh):
     scen = load_scenario(scenario_path("tip_in_2nd"))
     ctrl = speed_difference_damper(veh, None, 0.0)   # pure feed-through of the demand

@@ -86,7 +86,7 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, ca
         argv[3] = str(out)
         expect = "does not exist"
     else:
-        s.write_text(text.replace('u_max = "full_load_min"', "u_max = 400.0"))
+        s.write_text(text.replace('u_max = "full_load_curve"', "u_max = 400.0"))
         argv += ["--settings", str(s)]
         expect = "limits.u_max"
     code, stdout, err = _run(argv, capsys)

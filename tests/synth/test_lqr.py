@@ -275,9 +275,25 @@ def test_infeasible_limits_are_input_errors(veh, rm, limits, fragment):
         lqr.design(veh, d, rm=rm)
 
 
-def test_limits_follow_the_vehicle_spec(content, veh):
+def test_limits_follow_the_vehicle_spec(content, veh, ctrl):
     assert content["u_min"] == 0.0
-    assert content["u_max"] == min(veh.engine.full_load_torque)
+    assert content["u_max"] == max(veh.engine.full_load_torque)
+    w, T = content["u_max_curve"]
+    assert w == list(veh.engine.full_load_speed) and T == list(veh.engine.full_load_torque)
+    for we in (60.0, 104.7, 300.0, 450.0, 700.0):   # clamped below and above the table
+        assert ctrl.upper_limit(we) == pytest.approx(np.interp(we, w, T), abs=1e-12)
+
+
+def test_full_throttle_tip_in_gets_the_full_load_curve(veh, content):
+    """A full-throttle tip-in (demand 145 N m at 2nd gear, 40 km/h): the LQR's command may use the whole
+    full-load curve at the engine's speed (138-145 N m there), not the curve's minimum (109 N m at
+    5500 rpm) that a constant limit would have to be; it never exceeds the curve."""
+    scen = _tip_in(T_e={"t": [0.0, 1.0, 1.02, 5.0], "value": [5.0, 5.0, 145.0, 145.0]})
+    res = simulate(veh, scen, controller=lqr.controller_from_gains(content))
+    k = np.arange(res.u_command.size)
+    lim = np.interp(np.interp(k * scen.dt, res.t, res["omega_e"]), *content["u_max_curve"])
+    assert np.all(res.u_command <= lim + 1e-6)
+    assert res.u_command.max() > 130.0 > min(veh.engine.full_load_torque) + 20.0
 
 
 def test_malformed_gain_file_is_an_input_error(content):

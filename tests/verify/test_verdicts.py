@@ -162,3 +162,41 @@ def test_verify_cli_exit_1_on_a_failing_requirement(tmp_path, capsys):
     bad = next(r for r in s["requirements"] if r["id"] == "backlash_once")
     assert bad["verdict"] == "fail" and bad["margin"] < 0 and bad["worst_case"]["replay"].endswith("--case "
                                                                                                   + bad["worst_case"]["case_id"])
+
+
+def test_saturation_is_judged_against_a_speed_dependent_limit(tmp_path):
+    """A law asking 1.5 x the demand (120 N m after the tip-in's 80) under an upper limit that is a curve of
+    the engine speed (92-95 N m where the run is): the command sits on the curve while the demand is below
+    it, which the saturation index counts (the law ran out of authority); under a scalar 150 N m, none.
+    A demand above the curve (full throttle) would be the driver's choice and is not counted."""
+    from drivesynth.verify.run import as_campaign
+
+    base = {"A": [], "B": [], "C": [], "D": [[0.0, 0.0, 1.5]], "dt": 0.01, "u_min": 0.0, "u_max": 150.0}
+    curve = dict(base, u_max_curve=[[100.0, 200.0, 300.0, 400.0], [85.0, 90.0, 95.0, 100.0]])
+    for name, g in (("plain", base), ("curve", curve)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(g))
+    bad = dict(base, u_max_curve=[[2.0, 1.0], [1.0, 2.0]])
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    text = """
+[campaign]
+name = "sat"
+description = "saturation against a curve"
+seed = 3
+[controllers]
+plain = "{p}"
+curve = "{c}"
+[scenarios.tip_in]
+file = "tip_in_2nd"
+class = "tip_in"
+[[sweep]]
+name = "s"
+controllers = ["plain", "curve"]
+scenarios = ["tip_in"]
+"""
+    camp = write(tmp_path, text.format(p=tmp_path / "plain.json", c=tmp_path / "curve.json"))
+    v = verify_campaign(camp, write=False, workers=1, progress=False)
+    sat = {r["controller"]: r["u_saturation"] for r in v.rows}
+    assert sat["plain"] == 0.0
+    assert 0.5 < sat["curve"] < 0.85          # pinned from about 1.0 s to the end of the 5 s run
+    with pytest.raises(Exception, match="u_max_curve"):
+        as_campaign(write(tmp_path, text.format(p=tmp_path / "plain.json", c=tmp_path / "bad.json"), "bad.toml"))

@@ -36,7 +36,7 @@ class LinearController:
     """A gear-scheduled discrete LTI controller (see the module docstring)."""
 
     def __init__(self, A, B, C, D, E=None, *, dt=0.01, u_min=-np.inf, u_max=np.inf, x0=None,
-                 ref_names=("T_e_demand",), name="linear", meta=None):
+                 ref_names=("T_e_demand",), name="linear", meta=None, u_max_curve=None):
         A = np.asarray(A, float)
         n = A.shape[-1] if A.size else 0
         self.ref_names = tuple(ref_names)
@@ -49,6 +49,15 @@ class LinearController:
         self.dt = float(dt)
         self.u_min = float(u_min)
         self.u_max = float(u_max)
+        # optional upper limit over the measured engine speed (the full-load curve): (speeds rad/s, torques N m),
+        # clamped at its ends; the command is clipped to min(u_max, curve(|omega_e measured|))
+        if u_max_curve is None:
+            self.u_max_w, self.u_max_T = np.zeros(0), np.zeros(0)
+        else:
+            w, T = (np.asarray(c, float).ravel() for c in u_max_curve)
+            if w.size < 1 or w.size != T.size or np.any(np.diff(w) <= 0) or not np.all(np.isfinite(T)):
+                raise ValueError("u_max_curve: speeds must increase and match the torques one to one")
+            self.u_max_w, self.u_max_T = w, T
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).reshape(n)
         self.name = name
         self.meta = dict(meta or {})
@@ -76,7 +85,13 @@ class LinearController:
         self._v = v
         self._g = g
         u = float(self.C[g, 0] @ self._x + self.D[g, 0] @ v)
-        return min(max(u, self.u_min), self.u_max)
+        return min(max(u, self.u_min), float(self.upper_limit(v[0])))
+
+    def upper_limit(self, omega_e):
+        """The upper torque limit at the measured engine speed(s) ``omega_e``: u_max, or the curve if lower."""
+        if not self.u_max_w.size:
+            return np.full(np.shape(omega_e), self.u_max) if np.ndim(omega_e) else self.u_max
+        return np.minimum(self.u_max, np.interp(np.abs(omega_e), self.u_max_w, self.u_max_T))
 
     def update(self, u_applied):
         g = self._g

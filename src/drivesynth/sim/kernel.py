@@ -336,7 +336,7 @@ def _advance_sample(k, dt, x, u, mode, mem, P, atol, rtol, work, cnt, ev, out_dt
 @njit
 def run_lti(x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched, dt, out_dt,
             out_x, out_mode, out_mem, out_u,
-            use_ctrl, Ac, Bc, Cc, Dc, Ec, xc, ref, y_noise, y_quant, delay, te_lo, te_hi, u_ctrl):
+            use_ctrl, Ac, Bc, Cc, Dc, Ec, xc, ref, y_noise, y_quant, delay, te_lo, te_hi, hi_w, hi_T, u_ctrl):
     """Run a whole scenario: samples k = 0..n-1 of length dt.
 
     ``u_sched[k]`` holds the scheduled inputs of sample k.  With ``use_ctrl``
@@ -346,8 +346,9 @@ def run_lti(x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched, dt, out_dt,
 
         cmd = sat(C x_c + D v),   x_c <- A x_c + B v + E u_applied
 
-    where u_applied is the clipped command after ``delay`` samples of
-    actuator delay (E lets an observer inside the controller see what the
+    where sat clips to [te_lo, te_hi] and, when ``hi_w`` is not empty, to the
+    curve (hi_w, hi_T) at the measured |ω_e| (the full-load curve); u_applied
+    is the clipped command after ``delay`` samples of actuator delay (E lets an observer inside the controller see what the
     engine really got: no windup); ``u_ctrl[k]`` records u_applied.
     """
     n = u_sched.shape[0]
@@ -381,10 +382,15 @@ def run_lti(x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched, dt, out_dt,
                 cmd += Cc[gi, 0, j] * xc[j]
             for j in range(nv):
                 cmd += Dc[gi, 0, j] * v[j]
+            hi_k = te_hi
+            if hi_w.shape[0] > 0:
+                c_hi = np.interp(abs(y0), hi_w, hi_T)
+                if c_hi < hi_k:
+                    hi_k = c_hi
             if cmd < te_lo:
                 cmd = te_lo
-            if cmd > te_hi:
-                cmd = te_hi
+            if cmd > hi_k:
+                cmd = hi_k
             # actuator delay: ring buffer
             buf[k % (delay + 1)] = cmd
             ua = buf[(k + 1) % (delay + 1)] if delay > 0 else cmd

@@ -127,16 +127,19 @@ def _run_fast_lti(run, ctrl, ref, y_noise, y_quant, delay):
         D = np.zeros((N_GEARS, 1, nv)); E = np.zeros((N_GEARS, 0))
         xc = np.zeros(0)
         lo, hi = -np.inf, np.inf
+        hi_w = hi_T = np.zeros(0)
     else:
         A, B, C, D, E = ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.E
         y0 = _measure(run.x, y_noise[0], y_quant)
         xc = np.ascontiguousarray(ctrl.initial_state(y0, ref[0], int(run.mode[L.M_GEAR])), float).copy()
         lo, hi = ctrl.u_min, ctrl.u_max
+        hi_w = np.ascontiguousarray(getattr(ctrl, "u_max_w", np.zeros(0)), float)
+        hi_T = np.ascontiguousarray(getattr(ctrl, "u_max_T", np.zeros(0)), float)
     run.u_cmd = np.zeros(run.n)
     K.run_lti(run.x, run.mode, run.mem, run.P, run.atol, run.rtol, run.work, run.cnt, run.ev,
               run.u_sched, run.dt, run.out_dt, run.out_x, run.out_mode, run.out_mem, run.out_u,
               ctrl is not None, A, B, C, D, E, xc, ref, np.ascontiguousarray(y_noise, float),
-              np.asarray(y_quant, float), int(delay), lo, hi, run.u_cmd)
+              np.asarray(y_quant, float), int(delay), lo, hi, hi_w, hi_T, run.u_cmd)
     if ctrl is None:
         run.u_cmd = None
 

@@ -738,6 +738,12 @@ def _check_state_space(data: dict) -> None:
     dt = float(data["dt"])
     if not all(np.all(np.isfinite(m)) for m in mats) or not (math.isfinite(dt) and dt > 0):
         raise ValueError("non-finite entries or dt <= 0")
+    if "u_max_curve" in data:
+        c = data["u_max_curve"]
+        w, T = (np.asarray(x, float).ravel() for x in c) if isinstance(c, (list, tuple)) and len(c) == 2 else ((), ())
+        if not (np.size(w) >= 1 and np.size(w) == np.size(T) and np.all(np.diff(w) > 0)
+                and np.all(np.isfinite(w)) and np.all(np.isfinite(T))):
+            raise ValueError("u_max_curve must be [[speeds rad/s, increasing], [torques N m]] of equal length")
 
 
 def load_campaign(path: str | os.PathLike[str]) -> Campaign:

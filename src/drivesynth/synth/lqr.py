@@ -69,8 +69,9 @@ measurement.
 
 Torque limits (settings [limits]): u_min "closed_throttle" is T_e = 0 (T_e is the combustion
 torque; the models subtract T_fric, so a closed throttle brakes with the full friction),
-u_max "full_load_min" the smallest torque of the full-load curve (deliverable at every speed
-of the curve; the compiled loop clips to constants), "full_load_max" its peak.
+u_max "full_load_curve" the vehicle's full-load curve at the measured engine speed (the
+compiled loop interpolates it every sample; clamped at the table's ends), "full_load_min" the
+smallest torque of the curve (deliverable at every speed), "full_load_max" its peak, or a number.
 """
 
 from __future__ import annotations
@@ -161,7 +162,8 @@ class LimitsSection(SpecModel):
     """[limits]: the engine-torque command limits."""
 
     u_min: _limit(("closed_throttle",)) = Field(description="the lower engine-torque limit")
-    u_max: _limit(("full_load_min", "full_load_max")) = Field(description="the upper engine-torque limit")
+    u_max: _limit(("full_load_curve", "full_load_min", "full_load_max")) = Field(
+        description="the upper engine-torque limit")
 
 
 class LqrSettings(SpecModel):
@@ -394,6 +396,13 @@ def closed_loop_matrix(rm, gear: int, ctrl: dict, dt: float) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
+def full_load_curve(veh, st: LqrSettings):
+    """(speeds rad/s, torques N m) of the upper limit when it is the full-load curve, else None."""
+    if st.limits.u_max != "full_load_curve":
+        return None
+    return ([float(w) for w in veh.engine.full_load_speed], [float(T) for T in veh.engine.full_load_torque])
+
+
 def torque_limits(veh, st: LqrSettings, source: str = "settings") -> tuple[float, float, dict]:
     fl = np.asarray(veh.engine.full_load_torque, float)
     lim = st.limits
@@ -404,7 +413,9 @@ def torque_limits(veh, st: LqrSettings, source: str = "settings") -> tuple[float
         if lo < 0.0:
             raise InputError(f"{source}: limits.u_min: a combustion torque cannot be negative (got {lo!r}); "
                              'fix: use "closed_throttle" (T_e = 0: the friction brakes) or a number >= 0')
-    if lim.u_max == "full_load_min":
+    if lim.u_max == "full_load_curve":
+        hi, how_hi = float(fl.max()), "engine.full_load_torque over engine.full_load_speed at the measured speed"
+    elif lim.u_max == "full_load_min":
         hi, how_hi = float(fl.min()), "smallest torque of engine.full_load_torque"
     elif lim.u_max == "full_load_max":
         hi, how_hi = float(fl.max()), "largest torque of engine.full_load_torque"
@@ -477,7 +488,7 @@ def design(veh, settings=None, rm=None) -> dict:
     return {
         "format": FORMAT, "kind": KIND, "name": st.design.name, "vehicle": vehicle_block(veh),
         "settings": st.model_dump(mode="json"), "dt": dt,
-        "u_min": u_min, "u_max": u_max, "limits": how,
+        "u_min": u_min, "u_max": u_max, "limits": how, "u_max_curve": full_load_curve(veh, st),
         "ref_names": list(REF_NAMES), "inputs": list(INPUT_NAMES), "outputs": ["T_e"],
         "controller_states": list(CONTROLLER_STATES),
         "plant": {"model": "H_m", "b_method": st.design.b_method, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq,
@@ -586,6 +597,9 @@ def controller_from_gains(data: dict):
                 stacks[key][g + 1] = M
         dt = float(data["dt"])
         u_min, u_max = float(data["u_min"]), float(data["u_max"])
+        curve = data.get("u_max_curve")
+        if curve is not None:
+            curve = (np.asarray(curve[0], float), np.asarray(curve[1], float))
         ref_names = tuple(data.get("ref_names", REF_NAMES))
         pl = data["plant"]
         init = {"plant": {k: float(pl[k]) for k in ("T_roll", "air_coef", "v_eps", "T_offset", "b_e", "B_p",
@@ -600,7 +614,7 @@ def controller_from_gains(data: dict):
         raise InputError(f"{src}: ref_names: expected {list(REF_NAMES)} (got {list(ref_names)}); "
                          "fix: re-run drivesynth design lqr")
     return LqrController(stacks["A"], stacks["B"], stacks["C"], stacks["D"], stacks["E"], dt=dt, init=init,
-                            u_min=u_min, u_max=u_max, ref_names=REF_NAMES,
+                            u_min=u_min, u_max=u_max, u_max_curve=curve, ref_names=REF_NAMES,
                             name=f"LQR+Kalman {data.get('name', '')}".strip(),
                             meta={"kind": KIND, "name": data.get("name"), "vehicle": data.get("vehicle")})
 

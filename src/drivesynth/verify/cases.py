@@ -266,7 +266,7 @@ def build_controller(spec: dict, veh, gear: int, dt: float):
                                  "available in this installation; fix: update drivesynth") from None
         A = np.asarray(g["A"], float) if np.size(g["A"]) else np.zeros((0, 0))
         # only the keys the file has: E (observer input) and ref_names are for gear-scheduled laws
-        kw = {k: g[k] for k in ("E", "u_min", "u_max", "x0", "name", "ref_names") if k in g}
+        kw = {k: g[k] for k in ("E", "u_min", "u_max", "u_max_curve", "x0", "name", "ref_names") if k in g}
         return LinearController(A=A, B=g["B"], C=g["C"], D=g["D"], dt=float(g["dt"]), **kw)
     raise InputError(f"controller kind '{kind}': unknown; fix: use open_loop, damper or a gain file")
 
@@ -330,11 +330,20 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     if ctrl is not None and res.u_command is not None and res.u_command.size:
         uc = res.u_command
         lo, hi = float(getattr(ctrl, "u_min", -np.inf)), float(getattr(ctrl, "u_max", np.inf))
+        if getattr(ctrl, "u_max_w", np.zeros(0)).size:
+            # the upper limit follows the measured engine speed (the full-load curve): as the loop saw it
+            we = np.interp(np.arange(uc.size) * scen.dt, res.t, res["omega_e"])
+            if noise is not None:
+                we = we + noise[:uc.size, 0]
+            q = float(sens.get("quant_omega_e", 0.0))
+            if q > 0:
+                we = np.round(we / q) * q
+            hi = ctrl.upper_limit(we)
         # pinned at a limit that the driver's own demand does not touch (a closed throttle demanded
         # by the driver, T_e = u_min, is the driver's choice, not the law running out of authority)
         dem = np.asarray(scen.sample_inputs(uc.size)["T_e"], float)
         inside = (dem > lo + SAT_MARGIN) & (dem < hi - SAT_MARGIN)
-        pinned = (uc <= lo + 1e-9) | (uc >= hi - 1e-9)
+        pinned = (uc <= lo + 1e-9) | (uc >= hi - 1e-6)
         sat = float(np.mean(pinned & inside))
     else:
         sat = 0.0
