@@ -281,7 +281,15 @@ def test_launch_replay_on_Hm_and_HM(veh, launch):
     assert res["clutch"][-1] == L.CLUTCH_CLOSE and res["omega_vehicle"][-1] > 1.0
     hm_ = simulate(veh, scen, controller=T.controller_from_gains(data))       # H_M
     assert hm_.ok and hm_["clutch"][-1] == L.CLUTCH_CLOSE
-    assert hm_["omega_e"].min() > 0.8 * veh.engine.idle_speed                # no stall on H_M either
+    # no stall on H_M either, within the ZOH tolerance of the H_m replay: the integral on the engine-speed
+    # error in Slip takes up H_M's other friction and clutch (without it: 0.65 rad/s under the bound)
+    w_min = data["limits"]["omega_e_min"]
+    dip = lambda r: w_min - r["omega_e"][r.t >= t0].min()
+    assert dip(hm_) < OMEGA_TOL
+    no_i = json.loads(json.dumps(data))
+    no_i["tracking"]["K_speed_slip_i"] = 0.0
+    hm0 = simulate(veh, scen, controller=T.controller_from_gains(no_i))
+    assert dip(hm0) > dip(hm_) + 0.3
 
 
 # ---------------------------------------------------------------------------

@@ -63,7 +63,10 @@ overall ratio of the phase's gear (0 in neutral), d_ref = omega_e - r omega_v
 along the plan, K_twist active with the clutch Close and a gear engaged
 (anti-shuffle: r (d alpha_t/dt) is the twist rate seen at the engine),
 K_speed in neutral / Open (engine-speed synchronisation, idle hold) and in Slip
-(engine speed while coupling); sat to [T_e_min, T_max(omega_e)].  Before the
+(engine speed while coupling; in Slip also + K_speed_slip_i times the integral of
+omega_e_ref - omega_e over the phase, held while the command saturates: it takes up
+the difference between H_m's friction line and clutch and H_M's); sat to
+[T_e_min, T_max(omega_e)].  Before the
 plan the driver's demand T_e_before is fed forward, after it the scenario's
 demand (reference ``T_e_demand``) with the K_twist damping.
 
@@ -198,6 +201,8 @@ class Tracking(SpecModel):
     K_twist: Annotated[Num, Field(ge=0)] = Field(description="the twist-rate gain in N m s/rad (clutch Close, in gear)")
     K_speed_neutral: Annotated[Num, Field(ge=0)] = Field(description="the engine-speed gain in N m s/rad in neutral / Open")
     K_speed_slip: Annotated[Num, Field(ge=0)] = Field(description="the engine-speed gain in N m s/rad in Slip")
+    K_speed_slip_i: Annotated[Num, Field(ge=0)] = Field(
+        default=0.0, description="the integral gain on the engine-speed error in N m/rad in Slip")
 
 
 def _require_multiple(model, key, dt, what):
@@ -1359,7 +1364,9 @@ def _content(opt: _Optimizer, sol: Solution, kind: str) -> dict:
     law = ("T_e = sat(T_ff(t) + K_speed (omega_e_ref(t) - omega_e) - K_twist ((omega_e - r omega_v) - d_ref(t))), "
            "r the plan phase's overall gear ratio (0 in neutral), d_ref = omega_e - r omega_v along the plan; "
            "K_twist with the clutch Close and a gear engaged (also before and after the plan), K_speed in neutral "
-           "or Open (K_speed_neutral) and in Slip (K_speed_slip); T_ff = the plan's T_e averaged over the sample, "
+           "or Open (K_speed_neutral) and in Slip (K_speed_slip, plus K_speed_slip_i times the integral of the "
+           "engine-speed error over the Slip phase, held while the command saturates); T_ff = the plan's T_e "
+           "averaged over the sample, "
            "before the plan T_e_before, after it the reference T_e_demand; sat to [T_e_min, full-load(omega_e)]")
     content = {
         "format": FORMAT, "kind": kind, "name": s.design.name,
@@ -1373,7 +1380,8 @@ def _content(opt: _Optimizer, sol: Solution, kind: str) -> dict:
         "hold": {"t": _fl(hold_t), "omega_e": _fl(hold_x[idx["omega_e"]]), "omega_v": _fl(hold_x[idx["omega_v"]])},
         "schedule": sched,
         "tracking": {"law": law, "K_twist": _f(s.tracking.K_twist), "K_speed_neutral": _f(s.tracking.K_speed_neutral),
-                     "K_speed_slip": _f(s.tracking.K_speed_slip), "ratios": {str(g): _f(r) for g, r in hm.ratio.items()},
+                     "K_speed_slip": _f(s.tracking.K_speed_slip),
+                     "K_speed_slip_i": _f(s.tracking.K_speed_slip_i), "ratios": {str(g): _f(r) for g, r in hm.ratio.items()},
                      "T_e_min": _f(lim.T_e_min), "full_load": {"omega": _fl(hm.fl_w), "T": _fl(hm.fl_T)},
                      "ref_names": ["T_e_demand"]},
         "limits": {"jerk_max": _f(lim.jerk_max), "T_e_min": _f(lim.T_e_min), "T_e_rate_max": _f(lim.T_e_rate_max),
@@ -1435,6 +1443,7 @@ class TrajectoryController:
         self.K_twist = float(tr["K_twist"])
         self.K_neutral = float(tr["K_speed_neutral"])
         self.K_slip = float(tr["K_speed_slip"])
+        self.K_slip_i = float(tr.get("K_speed_slip_i", 0.0))
         self.ratios = {int(g): float(r) for g, r in tr["ratios"].items()}
         self.ratios[0] = 0.0
         self.fl_w = np.asarray(tr["full_load"]["omega"], float)
@@ -1462,6 +1471,9 @@ class TrajectoryController:
 
     def reset(self):
         self._u = None
+        self._i_err = 0.0       # integral of (omega_e_ref - omega_e) over the Slip phase [rad]
+        self._i_pending = 0.0   # this sample's increment, kept by update() unless the command saturated
+        self._u_free = None
 
     def output(self, t, y, ref, gear=None):
         we, wv = float(y[0]), float(y[1])
@@ -1489,14 +1501,22 @@ class TrajectoryController:
         elif mode in ("neutral", "open"):
             u += self.K_neutral * (w_ref - we)
         elif mode == "slip":
-            u += self.K_slip * (w_ref - we)
+            u += self.K_slip * (w_ref - we) + self.K_slip_i * self._i_err
+        self._i_pending = (w_ref - we) * self.dt if mode == "slip" else 0.0
+        if mode != "slip":
+            self._i_err = 0.0
         hi = float(np.interp(we, self.fl_w, self.fl_T))
+        self._u_free = u
         u = min(max(u, self.u_min), hi)
         self._u = u
         return u
 
     def update(self, u_applied):
-        self._u = float(u_applied)
+        ua = float(u_applied)
+        # anti-windup: integrate only while the applied torque is the law's own (not clipped or delayed away)
+        if self._u_free is not None and abs(ua - self._u_free) < 1e-9:
+            self._i_err += self._i_pending
+        self._u = ua
 
     def step(self, t, y, ref, gear=None):
         u = self.output(t, y, ref, gear)
@@ -1514,7 +1534,7 @@ class FeedforwardOnly(TrajectoryController):
 
     def __init__(self, data):
         super().__init__(data)
-        self.K_twist = self.K_neutral = self.K_slip = 0.0
+        self.K_twist = self.K_neutral = self.K_slip = self.K_slip_i = 0.0
 
 
 def scenario_dict(data: dict, name: str | None = None, description: str | None = None) -> dict:
