@@ -45,6 +45,10 @@ def test_report_contents(verified):
                     "Backlash crossings", "H_m against", "Energy residuals"):
         assert section in text, section
     assert summary["campaign"]["vehicle"]["spec_hash"] in text
+    # the per-controller table: one column per controller of the campaign
+    assert "Per controller" in text
+    head = re.search(r"<h3>Per controller</h3>.*?<tr>(.*?)</tr>", text, re.S).group(1)
+    assert re.findall(r"<th>([^<]*)</th>", head)[1:] == sorted(summary["by_controller"])
     assert "drivesynth version" in text
     # self-contained: nothing from the network, every image embedded
     assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", text, re.I)

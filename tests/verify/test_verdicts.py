@@ -116,6 +116,24 @@ def test_destabilising_damper_is_caught(judged):
     assert wc["controller"] == "negative" and wc["seed"] > 0 and "body.M_v" in wc["parameters"]
 
 
+def test_each_controller_is_judged_on_its_own_cases(judged):
+    """summary["by_controller"]: the requirements re-judged per controller, the same figures as judging
+    that controller's rows alone; the campaign fails because of the bad gains, the good damper passes."""
+    byc = judged.summary["by_controller"]
+    assert set(byc) == {r["controller"] for r in judged.rows}
+    for c in byc:
+        alone = _verdicts_for(judged, c)
+        for rid, x in byc[c].items():
+            assert x["verdict"] == alone[rid]["verdict"] and x["n_failed"] == alone[rid]["n_failed"], (c, rid)
+    assert all(x["verdict"] in ("pass", "no_cases") for x in byc["good"].values())
+    assert byc["negative"]["shuffle_first_pp"]["verdict"] == "fail"
+    assert byc["negative"]["shuffle_first_pp"]["worst_case_id"].endswith(".negative")
+    assert byc["open_loop"]["backlash_once"]["verdict"] == "no_cases"      # closed-loop only
+    # the campaign-level failures are exactly the union of the controllers' failures
+    failed = {v["id"] for v in judged.verdicts if v["verdict"] == "fail"}
+    assert failed == {rid for vs in byc.values() for rid, x in vs.items() if x["verdict"] == "fail"}
+
+
 def test_too_aggressive_damper_is_caught(judged):
     failed = {k for k, x in _verdicts_for(judged, "aggressive").items() if x["verdict"] == "fail"}
     assert {"actuator_saturation", "rise_time"} <= failed

@@ -238,6 +238,34 @@ def _section_requirements(summary) -> str:
                    f'<td class="num">{r["n_failed"]}</td><td class="num">{_fmt(r.get("worst_value"))}</td>'
                    f'<td class="num">{lim}</td><td class="num">{_fmt(r.get("margin"))}</td><td>{wcs}</td></tr>')
     out.append("</table>")
+    out.append(_controller_matrix(summary))
+    return "\n".join(out)
+
+
+def _controller_matrix(summary) -> str:
+    """Requirements x controllers: each requirement judged on each controller's cases alone."""
+    byc = summary.get("by_controller") or {}
+    if not byc:
+        return ""
+    ctrls = list(byc)
+    out = ["<h3>Per controller</h3>",
+           '<p class="explain">The same requirements judged on each controller\'s own cases, side by side: '
+           "verdict, worst value and (in brackets) failed / judged cases. A dash: the requirement does not apply "
+           "to that controller (e.g. the closed-loop requirements to the open loop).</p>",
+           "<table><tr><th>requirement</th>" + "".join(f"<th>{_e(c)}</th>" for c in ctrls) + "</tr>"]
+    for r in summary.get("requirements", []):
+        cells = []
+        for c in ctrls:
+            x = byc[c].get(r["id"])
+            if x is None or x["verdict"] == "no_cases":
+                cells.append('<td class="no_cases">&ndash;</td>')
+                continue
+            link = (f' <a href="#{_anchor(x["worst_case_id"])}">&#8599;</a>'
+                    if x["verdict"] == "fail" and x.get("worst_case_id") else "")
+            cells.append(f'<td class="{_e(x["verdict"])}">{_e(x["verdict"])} {_fmt(x["worst_value"])} '
+                         f'<span class="small">({x["n_failed"]}/{x["n_cases"]})</span>{link}</td>')
+        out.append(f'<tr><td><a href="#req-{_e(r["id"])}">{_e(r["id"])}</a></td>{"".join(cells)}</tr>')
+    out.append("</table>")
     return "\n".join(out)
 
 
@@ -359,6 +387,14 @@ def _worst_cases(summary):
         wc = r.get("worst_case")
         if wc:
             seen.setdefault(wc["case_id"], []).append(r["id"])
+    # a controller's own worst case of a requirement it fails (linked from the per-controller table)
+    for c, vs in (summary.get("by_controller") or {}).items():
+        for rid, x in vs.items():
+            if x["verdict"] == "fail" and x.get("worst_case_id"):
+                tag = f"{rid} ({c})"
+                lst = seen.setdefault(x["worst_case_id"], [])
+                if rid not in lst and tag not in lst:
+                    lst.append(tag)
     return seen
 
 

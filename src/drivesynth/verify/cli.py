@@ -90,6 +90,15 @@ def cmd_verify(args) -> int:
         wc = r["worst_case"]["case_id"] if r["worst_case"] else "-"
         print(f"  {r['id']:<{w}}  {r['verdict']:<8}  {r['n_cases']:>5}  {r['n_failed']:>6}  "
               f"{_fmt(r['worst_value']):>10}  {lim:>10}  {_fmt(r['margin']):<8}  {wc}")
+    byc = s.get("by_controller") or {}
+    if len(byc) > 1:
+        parts = []
+        for c, vs in byc.items():
+            judged = [x for x in vs.values() if x["verdict"] != "no_cases"]
+            failed = [k for k, x in vs.items() if x["verdict"] == "fail"]
+            parts.append(f"{c} {len(judged) - len(failed)}/{len(judged)}" + (f" (fails {', '.join(failed)})"
+                                                                              if failed else ""))
+        print("  per controller (requirements passed / applying): " + "; ".join(parts))
     for p in v.files:
         print(f"  wrote {p}" + (f" (report {report_s:.1f} s)" if report_s is not None and p.name == "index.html"
                                 else ""))

@@ -178,6 +178,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     ref = _campaign_ref(camp)
     verdicts = evaluate_all(reqs, rows, ref)
     summary = build_summary(camp, reqs, rows, verdicts, wall, workers, scheduler or (client and "client"))
+    summary["by_controller"] = controller_verdicts(reqs, rows, ref)
     v = Verification(camp, reqs, rows, verdicts, summary, out_dir, wall)
     if write and out_dir is not None:
         csv_p, js_p = out_dir / "indices.csv", out_dir / "summary.json"
@@ -198,6 +199,19 @@ def _campaign_ref(camp: Campaign) -> str:
         return str(src.resolve().relative_to(Path.cwd().resolve()))
     except (ValueError, OSError):
         return str(src)
+
+
+def controller_verdicts(reqs: list[Requirements], rows: list[dict], ref=None) -> dict:
+    """Every requirement judged on each controller's cases alone: {controller: {requirement id: {verdict,
+    n_cases, n_failed, worst_value, margin, worst_case_id}}} (the side-by-side view of the report)."""
+    out: dict[str, dict] = {}
+    for c in sorted({str(r["controller"]) for r in rows}):
+        mine = [r for r in rows if str(r["controller"]) == c]
+        out[c] = {v["id"]: {"verdict": v["verdict"], "n_cases": v["n_cases"], "n_failed": v["n_failed"],
+                            "worst_value": v["worst_value"], "margin": v["margin"],
+                            "worst_case_id": (v["worst_case"] or {}).get("case_id")}
+                  for v in evaluate_all(reqs, mine, ref)}
+    return out
 
 
 def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], verdicts: list[dict], wall: float,
