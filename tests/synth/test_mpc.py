@@ -481,3 +481,16 @@ def test_delay_compensation_on_an_ecu_with_one_sample_of_delay(tmp_path, veh, se
         assert all(x["verdict"] in ("pass", "no_cases") for k, x in verdicts.items() if k != "shuffle_damping"), name
     assert zeta["design1"]["verdict"] == "pass", zeta["design1"]
     assert zeta["design0"]["worst_value"] < 0.08 < zeta["design1"]["worst_value"]
+
+
+def test_gain_file_of_another_version_asks_for_a_redesign(content):
+    """A gain file whose stored settings lack a key this version needs (here horizon.delay, added after
+    the first MPC files were written): one line that says to design it again, not how to edit settings."""
+    import copy
+
+    old = copy.deepcopy(content)
+    del old["settings"]["horizon"]["delay"]
+    with pytest.raises(InputError) as ei:
+        mpc.controller_from_gains(old)
+    msg = str(ei.value)
+    assert "\n" not in msg and "horizon.delay" in msg and msg.endswith("fix: re-run drivesynth design mpc for it")

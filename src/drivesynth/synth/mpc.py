@@ -136,7 +136,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from pydantic import Field, model_validator
 
-from drivesynth.errors import InputError
+from drivesynth.errors import InputError, SpecError
 from drivesynth.spec.common import Int, NonNeg, Num, Pos, SpecModel, problem, read_toml, repo_root, validate_model
 
 KIND = "mpc"
@@ -594,8 +594,14 @@ class MPCController:
 
     def __init__(self, data: dict, settings: MPCSettings | None = None):
         self.data = data
-        self.settings = settings if settings is not None else settings_from_dict(data["settings"],
-                                                                                 "gain file: settings")
+        if settings is None:
+            try:
+                settings = settings_from_dict(data["settings"], "gain file: settings")
+            except SpecError as exc:
+                raise InputError(f"gain file: its design settings do not validate ({str(exc).split('; fix:')[0]}); "
+                                 "it was designed by another drivesynth version; fix: re-run drivesynth design "
+                                 "mpc for it") from None
+        self.settings = settings
         s = self.settings
         self.dt = float(data["dt"])
         self.name = data.get("name", "mpc")
