@@ -494,3 +494,13 @@ def test_gain_file_of_another_version_asks_for_a_redesign(content):
         mpc.controller_from_gains(old)
     msg = str(ei.value)
     assert "\n" not in msg and "horizon.delay" in msg and msg.endswith("fix: re-run drivesynth design mpc for it")
+
+
+def test_scalar_table_lookup_is_np_interp(content):
+    """The per-sample bound lookup equals np.interp, clamped ends included, on the gain file's tables."""
+    rng = np.random.default_rng(3)
+    lim = content["limits"]
+    for w_key, T_key in (("full_load_speed", "full_load_torque"), ("floor_speed", "floor_torque")):
+        xp, fp = lim[w_key], lim[T_key]
+        xs = np.concatenate([rng.uniform(0.5 * xp[0], 1.5 * xp[-1], 500), xp, [0.0, 1e4]])
+        np.testing.assert_allclose([mpc._interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)

@@ -125,6 +125,7 @@ same C routines and status; bounds are finite so the clamp is not needed),
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import time
@@ -419,6 +420,17 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
 # ---------------------------------------------------------------------------
 
 
+def _interp1(x: float, xp: list, fp: list) -> float:
+    """np.interp for one scalar on plain lists (same clamping at the ends), without numpy's call overhead."""
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[-1]:
+        return fp[-1]
+    j = bisect.bisect_right(xp, x)
+    x0, x1 = xp[j - 1], xp[j]
+    return fp[j - 1] + (fp[j] - fp[j - 1]) * (x - x0) / (x1 - x0)
+
+
 class GearQP:
     """The condensed, scaled QP of one gear (module docstring), built deterministically from the gain file.
 
@@ -613,6 +625,9 @@ class MPCController:
         self._fl_T = np.asarray(lim["full_load_torque"], float)
         self._fr_w = np.asarray(lim["floor_speed"], float)
         self._fr_T = np.asarray(lim["floor_torque"], float)
+        # plain lists for the per-sample scalar lookups (np.interp costs ~4 us a call on a scalar)
+        self._fl_wl, self._fl_Tl = self._fl_w.tolist(), self._fl_T.tolist()
+        self._fr_wl, self._fr_Tl = self._fr_w.tolist(), self._fr_T.tolist()
         self.u_min = float(self._fr_T.min())      # the widest bounds (the per-step ones are tighter)
         self.u_max = float(self._fl_T.max())
         self.du_max = float(lim["torque_rate_max"]) * self.dt
@@ -672,7 +687,7 @@ class MPCController:
     def bounds(self, omega_e):
         """(T_min, T_max) of the engine torque at engine speed omega_e [rad/s] (tables clamped at their ends)."""
         w = abs(float(omega_e))
-        return (float(np.interp(w, self._fr_w, self._fr_T)), float(np.interp(w, self._fl_w, self._fl_T)))
+        return _interp1(w, self._fr_wl, self._fr_Tl), _interp1(w, self._fl_wl, self._fl_Tl)
 
     def quasi_static_estimate(self, g, y, T, d):
         """An initial estimate in gear g: the measured speeds, the quasi-static twist under torque T, load d."""
@@ -720,13 +735,13 @@ class MPCController:
             return 0.0
         return math.copysign(float(m["T_roll"]) + float(m["air_coef"]) * omega_v * omega_v, omega_v)
 
-    def solve_qp(self, gear, xhat, T_d, u_prev, omega_e):
+    def solve_qp(self, gear, xhat, T_d, u_prev, omega_e, bounds=None):
         """One MPC solve in ``gear`` from the estimate ``xhat`` = (alpha_t, omega_e, omega_v, T_load):
         (first move [N m], OSQP status value, status, iterations, time of update + solve [us], all N torques).
 
         This is what :meth:`output` does each sample (the solver keeps its warm start); the first move is
-        returned as OSQP gives it (no clipping, no fallback)."""
-        lo, hi = self.bounds(omega_e)
+        returned as OSQP gives it (no clipping, no fallback).  ``bounds``: (T_min, T_max) if already known."""
+        lo, hi = self.bounds(omega_e) if bounds is None else bounds
         q = self.qps[int(gear)]
         th = q.set_params(xhat, T_d, min(max(u_prev, lo), hi), lo, hi)
         qv = q.Gq @ th
@@ -796,7 +811,7 @@ class MPCController:
         if self.delay > 0 and len(self._cmds) == self.delay:
             xq, up = self._delayed_start(e, xi)
             up = min(max(up, lo), hi)
-        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d, up, y[0])
+        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d, up, y[0], (lo, hi))
         self.n_solves += 1
         self.solve_status_counts[name] = self.solve_status_counts.get(name, 0) + 1
         fb = not (st == OSQP_SOLVED and math.isfinite(u0))
