@@ -388,3 +388,15 @@ def _to_toml(d: dict) -> str:
             out.append(f"{k} = {val(v)}")
         out.append("")
     return "\n".join(out)
+
+
+def test_weights_that_damp_past_critical_still_design(veh, rm):
+    """A stronger shuffle weight (twist_rate_max 0.15 -> 0.1) makes the 4th- and 5th-gear design loops
+    overdamped (all poles real): the design still writes, with no shuffle frequency for those gears."""
+    d = _raw_settings()
+    d["lqr"]["twist_rate_max"] = 0.1
+    content = lqr.design(veh, d, rm=rm)
+    json.loads(gains.dumps(content))                      # storable: finite numbers or null only
+    sh = {g: content["gears"][g]["loop"]["shuffle_closed_loop"] for g in content["gears"]}
+    assert sh["5"]["overdamped"] and sh["5"]["f_n_hz"] is None and sh["5"]["zeta"] == 1.0
+    assert not sh["1"].get("overdamped") and 0.3 < sh["1"]["zeta"] < 1.0

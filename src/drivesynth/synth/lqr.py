@@ -506,13 +506,14 @@ def _eig_list(lam) -> list:
 
 
 def _shuffle_of(lam_d, dt):
-    """The shuffle of the LQR design loop (eig(A - B K)): its complex pair as f_n, f_d [Hz] and zeta
-    (the two slowest real poles instead when the pair has become real)."""
+    """The shuffle of the LQR design loop (eig(A - B K)): its complex pair as f_n, f_d [Hz] and zeta.
+    A loop whose poles are all real (the weights damp the shuffle past critical) has no shuffle
+    frequency: f_n null, f_d 0, zeta 1 and ``overdamped`` true."""
     lam = np.asarray(lam_d, complex)
     s = np.log(lam[np.abs(lam) > 0]) / dt
     cand = s[s.imag > 1e-9]
     if cand.size == 0:
-        return {"f_n_hz": float("nan"), "f_d_hz": 0.0, "zeta": 1.0}
+        return {"f_n_hz": None, "f_d_hz": 0.0, "zeta": 1.0, "overdamped": True}
     c = cand[np.argmax(cand.imag)]
     wn = abs(c)
     return {"f_n_hz": float(wn / (2 * np.pi)), "f_d_hz": float(c.imag / (2 * np.pi)), "zeta": float(-c.real / wn)}
