@@ -43,6 +43,9 @@ def test_default_campaign_has_500_cases_and_every_class():
     assert {"tip_in", "tip_out", "tip_out_tip_in", "launch", "upshift", "downshift", "slope_start",
             "brake"} <= classes
     assert {c.controller for c in cases} == {"open_loop", "damper", "lqr", "mpc"}
+    # every forward gear is verified with every controller on the pedal steps
+    steps = {(c.gear, c.controller) for c in cases if c.scenario_class in ("tip_in", "tip_out", "tip_out_tip_in")}
+    assert {(g, k) for g in range(1, 6) for k in ("open_loop", "damper", "lqr", "mpc")} <= steps
     ids = [c.case_id for c in cases]
     assert len(set(ids)) == len(ids)
     assert [c.index for c in cases] == list(range(len(cases)))
