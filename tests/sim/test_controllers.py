@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from drivesynth.sim.controllers import LinearController, N_GEARS, speed_difference_damper
+from drivesynth.sim.controllers import LinearController, N_GEARS, speed_difference_damper, tip_out_reserve
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 
@@ -108,3 +108,24 @@ def test_scheduled_damper_is_off_in_neutral(veh):
     assert np.allclose(ctrl.D[0 + 1, 0], [0.0, 0.0, 1.0])
     r2 = veh.gear_ratio(2) * veh.gearbox.tau_diff
     assert np.allclose(ctrl.D[2 + 1, 0], [-2.0, 2.0 * r2, 1.0])
+
+
+def test_tip_out_reserve_is_causal_and_fades():
+    """The reserve starts at the sample the demand reaches the floor, decays with tau, follows the gear of
+    each sample, never lowers the demand, and ends when the demand leaves the floor."""
+    dt, tau = 0.01, 0.5
+    d = np.r_[np.full(100, 80.0), np.zeros(300), np.full(50, 30.0), np.zeros(50)]
+    gear = np.r_[np.full(250, 2), np.full(250, 5)]
+    R = [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0]                    # engine side, gears -1..5
+    out = tip_out_reserve(d, gear, dt, 0.0, R, tau)
+    assert np.all(out >= d)
+    np.testing.assert_array_equal(out[:100], d[:100])          # nothing before the tip-out
+    k = np.arange(150)
+    np.testing.assert_allclose(out[100:250], 2.0 * np.exp(-k * dt / tau))    # 2nd gear's reserve
+    np.testing.assert_allclose(out[250:400], 5.0 * np.exp(-(k + 150) * dt / tau))   # the lever moved to 5th
+    np.testing.assert_array_equal(out[400:450], d[400:450])    # off the floor: the demand itself
+    np.testing.assert_allclose(out[450:], 5.0 * np.exp(-np.arange(50) * dt / tau))   # a new tip-out restarts it
+    # causal: the shaped value at k depends on the demand up to k only
+    d2 = d.copy()
+    d2[300:] = 55.0
+    np.testing.assert_array_equal(tip_out_reserve(d2, gear, dt, 0.0, R, tau)[:300], out[:300])

@@ -400,3 +400,28 @@ def test_weights_that_damp_past_critical_still_design(veh, rm):
     sh = {g: content["gears"][g]["loop"]["shuffle_closed_loop"] for g in content["gears"]}
     assert sh["5"]["overdamped"] and sh["5"]["f_n_hz"] is None and sh["5"]["zeta"] == 1.0
     assert not sh["1"].get("overdamped") and 0.3 < sh["1"]["zeta"] < 1.0
+
+
+
+def test_tip_out_reserve_damps_the_5th_gear_tip_out(veh, rm):
+    """5th gear, 120 km/h, tip-out to the closed throttle (the default campaign's failing corner without the
+    reserve): at the floor the law can only add torque and the shuffle keeps ringing; the reserve keeps the
+    tracked demand above the floor and the residual shuffle is damped. The command stays at the floor or
+    above, and returns to the demand as the reserve fades."""
+    from drivesynth.verify.cases import modified_scenario
+
+    scen = modified_scenario(load_scenario(scenario_path("tip_out_2nd")), 5, 120.0, {})
+    out = {}
+    for R in (0.0, 40.0):
+        d = _raw_settings()
+        d["limits"]["tip_out_reserve"] = R
+        c = lqr.design(veh, d, rm=rm)
+        res = simulate(veh, scen, controller=lqr.controller_from_gains(c))
+        out[R] = (event_indices(res.t, res["a_vehicle"], 1.0), res)
+    e0, e1 = out[0.0][0], out[40.0][0]
+    u1 = out[40.0][1].u_command
+    assert np.all(u1 >= -1e-9) and u1[-1] < 5.0          # back near the closed throttle at the end
+    pp = lambda e: e["first_shuffle_pp"]
+    assert pp(e1) < pp(e0), (pp(e1), pp(e0))
+    z0, z1 = e0["damping_ratio"], e1["damping_ratio"]
+    assert np.isnan(z1) or z1 > max(0.08, z0), (z0, z1)

@@ -504,3 +504,22 @@ def test_scalar_table_lookup_is_np_interp(content):
         xp, fp = lim[w_key], lim[T_key]
         xs = np.concatenate([rng.uniform(0.5 * xp[0], 1.5 * xp[-1], 500), xp, [0.0, 1e4]])
         np.testing.assert_allclose([mpc._interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)
+
+
+def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
+    """The MPC's demand reference carries the tip-out reserve (the LQR's, per gear: wheel torque / ratio),
+    through the same reference signals as every controller."""
+    from drivesynth.sim.controllers import reference_signals
+    from drivesynth.sim.simulate import input_schedule
+
+    ctrl = mpc.controller_from_gains(content)
+    R = settings.limits.tip_out_reserve
+    assert R > 0
+    for g, gd in content["gears"].items():
+        assert ctrl.demand_shaping["reserve_by_gear"][int(g) + 1] == pytest.approx(R / gd["ratio"])
+    scen = load_scenario(scenario_path("tip_out_2nd"))
+    u = input_schedule(scen)
+    from drivesynth.models.detailed.layout import U_TE
+    ref = reference_signals(ctrl, u, U_TE)[:, 0]
+    k = int(round(1.02 / scen.dt))
+    assert np.all(ref >= u[:, U_TE]) and ref[k] == pytest.approx(R / content["gears"]["2"]["ratio"], rel=0.05)

@@ -135,13 +135,44 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
                                         name=f"speed-difference damper K={gain}")
 
 
+def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
+    """The demand with a torque reserve above the closed-throttle floor after each tip-out (causal).
+
+    When the demand falls to within ``band`` N m of ``floor``, the shaped demand becomes
+    max(demand, floor + R_g exp(-(t - t_tip) / tau)), R_g = ``reserve_by_gear[g + 1]`` for the gear
+    lever g of the sample (gears -1..5); it ends when the demand leaves the floor.  A law that would sit
+    at the floor keeps torque on both sides for the shuffle after the step, fading out slower than it.
+    """
+    d = np.asarray(demand, float)
+    g = np.asarray(gear).astype(int)
+    out = d.copy()
+    k0 = -1
+    for k in range(d.size):
+        if d[k] <= floor + band:
+            if k0 < 0:
+                k0 = k
+            R = float(reserve_by_gear[min(max(g[k] + 1, 0), len(reserve_by_gear) - 1)])
+            out[k] = max(d[k], floor + R * np.exp(-(k - k0) * dt / tau))
+        else:
+            k0 = -1
+    return out
+
+
 def reference_signals(ctrl, u_sched, index_te):
-    """The reference columns a controller asks for (by name), one row per sample."""
+    """The reference columns a controller asks for (by name), one row per sample.  A controller with a
+    ``demand_shaping`` dict (floor, reserve_by_gear, tau) gets the demand through :func:`tip_out_reserve`."""
     names = getattr(ctrl, "ref_names", ("T_e_demand",))
+    shaping = getattr(ctrl, "demand_shaping", None)
     cols = []
     for nm in names:
         if nm == "T_e_demand":
-            cols.append(u_sched[:, index_te])
+            d = u_sched[:, index_te]
+            if shaping:
+                from ..models.detailed.layout import U_GEAR
+
+                d = tip_out_reserve(d, u_sched[:, U_GEAR], float(getattr(ctrl, "dt")), float(shaping["floor"]),
+                                    shaping["reserve_by_gear"], float(shaping["tau"]))
+            cols.append(d)
         elif nm == "one":
             cols.append(np.ones(u_sched.shape[0]))
         else:

@@ -164,6 +164,9 @@ class LimitsSection(SpecModel):
     u_min: _limit(("closed_throttle",)) = Field(description="the lower engine-torque limit")
     u_max: _limit(("full_load_curve", "full_load_min", "full_load_max")) = Field(
         description="the upper engine-torque limit")
+    tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
+        default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
+    tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")
 
 
 class LqrSettings(SpecModel):
@@ -396,6 +399,15 @@ def closed_loop_matrix(rm, gear: int, ctrl: dict, dt: float) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 
+def _reserve_block(st: LqrSettings, floor: float, ratios: dict):
+    """The tip-out reserve of the gain file (engine side per gear -1..5), or None when off."""
+    R = float(st.limits.tip_out_reserve)
+    if R <= 0.0:
+        return None
+    by_gear = [R / float(ratios[str(g)]) if str(g) in ratios else 0.0 for g in ALL_GEARS]
+    return {"floor": floor, "reserve_wheel": R, "reserve_by_gear": by_gear, "tau": float(st.limits.tip_out_reserve_time)}
+
+
 def full_load_curve(veh, st: LqrSettings):
     """(speeds rad/s, torques N m) of the upper limit when it is the full-load curve, else None."""
     if st.limits.u_max != "full_load_curve":
@@ -489,6 +501,7 @@ def design(veh, settings=None, rm=None) -> dict:
         "format": FORMAT, "kind": KIND, "name": st.design.name, "vehicle": vehicle_block(veh),
         "settings": st.model_dump(mode="json"), "dt": dt,
         "u_min": u_min, "u_max": u_max, "limits": how, "u_max_curve": full_load_curve(veh, st),
+        "tip_out_reserve": _reserve_block(st, u_min, {g: gm["ratio"] for g, gm in gears.items()}),
         "ref_names": list(REF_NAMES), "inputs": list(INPUT_NAMES), "outputs": ["T_e"],
         "controller_states": list(CONTROLLER_STATES),
         "plant": {"model": "H_m", "b_method": st.design.b_method, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq,
@@ -614,10 +627,14 @@ def controller_from_gains(data: dict):
     if ref_names != REF_NAMES:
         raise InputError(f"{src}: ref_names: expected {list(REF_NAMES)} (got {list(ref_names)}); "
                          "fix: re-run drivesynth design lqr")
-    return LqrController(stacks["A"], stacks["B"], stacks["C"], stacks["D"], stacks["E"], dt=dt, init=init,
+    ctrl = LqrController(stacks["A"], stacks["B"], stacks["C"], stacks["D"], stacks["E"], dt=dt, init=init,
                             u_min=u_min, u_max=u_max, u_max_curve=curve, ref_names=REF_NAMES,
                             name=f"LQR+Kalman {data.get('name', '')}".strip(),
                             meta={"kind": KIND, "name": data.get("name"), "vehicle": data.get("vehicle")})
+    res = data.get("tip_out_reserve")
+    ctrl.demand_shaping = None if not res else {"floor": float(res["floor"]), "tau": float(res["tau"]),
+                                                "reserve_by_gear": [float(v) for v in res["reserve_by_gear"]]}
+    return ctrl
 
 
 # ---------------------------------------------------------------------------
