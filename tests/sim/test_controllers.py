@@ -129,3 +129,18 @@ def test_tip_out_reserve_is_causal_and_fades():
     d2 = d.copy()
     d2[300:] = 55.0
     np.testing.assert_array_equal(tip_out_reserve(d2, gear, dt, 0.0, R, tau)[:300], out[:300])
+
+
+def test_damper_gain_per_gear(veh):
+    """Five gains schedule the damper on the engaged gear: T_e = T_d - K_g (omega_e - r_g omega_v)."""
+    K = [1.0, 2.0, 3.0, 12.0, 16.0]
+    c = speed_difference_damper(veh, None, K)
+    for g in range(1, 6):
+        r = float(veh.gear_ratio(g)) * float(veh.gearbox.tau_diff)
+        np.testing.assert_allclose(c.D[g + 1, 0], [-K[g - 1], K[g - 1] * r, 1.0])
+    np.testing.assert_allclose(c.D[1, 0], [0.0, 0.0, 1.0])       # neutral: the demand
+    np.testing.assert_allclose(c.D[0, 0, 0], -K[0])              # reverse: 1st gear's gain
+    one = speed_difference_damper(veh, None, 4.0)
+    np.testing.assert_array_equal(one.D, speed_difference_damper(veh, None, [4.0] * 5).D)
+    with pytest.raises(ValueError, match="gain"):
+        speed_difference_damper(veh, None, [1.0, 2.0])

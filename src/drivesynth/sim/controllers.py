@@ -123,16 +123,23 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
     The twist rate of the driveline seen through the two measured speeds is
     fed back, a textbook anti-shuffle law (used by the benchmark and tests).
     With ``gear=None`` it is scheduled on the engaged gear (off in neutral).
+    ``gain``: one K for every gear, or five (gears 1..5; reverse takes 1st's):
+    the wheel-side damping of one K falls with the square of the gear ratio.
     """
+    gains = [float(k) for k in gain] if np.ndim(gain) else [float(gain)] * 5
+    if len(gains) != 5:
+        raise ValueError(f"gain: one value or five (gears 1..5), got {len(gains)}")
     D = np.zeros((N_GEARS, 1, 3))
     for g in range(-1, 6):
         if g == 0 or (gear is not None and g != gear):
             D[g + 1, 0] = [0.0, 0.0, 1.0]
         else:
+            K = gains[max(g, 1) - 1]
             r = float(veh.gear_ratio(g)) * float(veh.gearbox.tau_diff)
-            D[g + 1, 0] = [-gain, gain * r, 1.0]
+            D[g + 1, 0] = [-K, K * r, 1.0]
+    label = f"{gains[0]:g}" if len(set(gains)) == 1 else "/".join(f"{k:g}" for k in gains)
     return LinearController.static_gain(D=D, dt=dt, u_min=u_min, u_max=u_max,
-                                        name=f"speed-difference damper K={gain}")
+                                        name=f"speed-difference damper K={label}")
 
 
 def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):

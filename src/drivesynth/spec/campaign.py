@@ -128,12 +128,16 @@ class Damper(SpecModel):
     """``{ kind = "damper", gain = K }``: T_e = T_demand - K (omega_e - r omega_vehicle), 100 Hz."""
 
     kind: Literal["damper"] = Field(description='the controller kind "damper"')
-    gain: Num = Field(description="the damper gain K in N m s/rad (any sign; negative destabilises)")
+    gain: Num | list[Num] = Field(
+        description="the damper gain K in N m s/rad (any sign; negative destabilises), or five, one per gear 1..5")
     u_min: Num = Field(default=-60.0, description="the lower limit of the commanded engine torque in N m")
     u_max: Num = Field(default=145.0, description="the upper limit of the commanded engine torque in N m")
 
     @model_validator(mode="after")
     def _cross(self) -> Damper:
+        if isinstance(self.gain, list) and len(self.gain) != 5:
+            raise problem(f"lists {len(self.gain)} gains", "give one gain, or five: one per forward gear 1..5",
+                          got=self.gain, key="gain")
         if not self.u_min < self.u_max:
             raise problem(f"must be < u_max = {fmt_value(self.u_max)}",
                           "give the torque limits with u_min < u_max (N m)", got=self.u_min, key="u_min")

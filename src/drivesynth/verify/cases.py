@@ -253,7 +253,9 @@ def build_controller(spec: dict, veh, gear: int, dt: float):
     if kind == "open_loop":
         return None
     if kind == "damper":
-        return speed_difference_damper(veh, gear, float(spec["gain"]), dt=dt, u_min=float(spec["u_min"]),
+        gain = spec["gain"]
+        gain = [float(k) for k in gain] if isinstance(gain, (list, tuple)) else float(gain)
+        return speed_difference_damper(veh, gear, gain, dt=dt, u_min=float(spec["u_min"]),
                                        u_max=float(spec["u_max"]))
     if kind == "gain_file":
         g = spec["gains"]
