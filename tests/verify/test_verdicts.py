@@ -8,6 +8,7 @@ import math
 import pytest
 from verify_helpers import CONTROLLERS, SMALL, write
 
+from drivesynth.errors import SpecError
 from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.cli import main
 from drivesynth.verify.run import verify_campaign
@@ -216,5 +217,5 @@ scenarios = ["tip_in"]
     sat = {r["controller"]: r["u_saturation"] for r in v.rows}
     assert sat["plain"] == 0.0
     assert 0.5 < sat["curve"] < 0.85          # pinned from about 1.0 s to the end of the 5 s run
-    with pytest.raises(Exception, match="u_max_curve"):
+    with pytest.raises(SpecError, match="u_max_curve"):
         as_campaign(write(tmp_path, text.format(p=tmp_path / "plain.json", c=tmp_path / "bad.json"), "bad.toml"))

@@ -165,6 +165,18 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
     return out
 
 
+def tip_out_reserve_shaping(floor, reserve_wheel, tau, ratios):
+    """The ``demand_shaping`` dict of a controller for :func:`tip_out_reserve`: ``reserve_wheel`` N m at
+    the wheel, divided by each gear's overall ratio (``ratios``: gear -> ratio; gears without one get no
+    reserve), for gears -1..5.  None when the reserve is 0 (off)."""
+    R = float(reserve_wheel)
+    if R <= 0.0:
+        return None
+    ratios = {int(g): float(r) for g, r in ratios.items()}
+    return {"floor": float(floor), "tau": float(tau),
+            "reserve_by_gear": [R / ratios[g] if g in ratios else 0.0 for g in range(-1, 6)]}
+
+
 def reference_signals(ctrl, u_sched, index_te):
     """The reference columns a controller asks for (by name), one row per sample.  A controller with a
     ``demand_shaping`` dict (floor, reserve_by_gear, tau) gets the demand through :func:`tip_out_reserve`."""

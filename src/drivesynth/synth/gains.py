@@ -23,11 +23,13 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
 from drivesynth.errors import InputError
+from drivesynth.spec.common import Num, Pos, SpecModel
 
 FORMAT = "drivesynth-gains/1"
 KINDS = ("lqr", "mpc", "shift", "launch")
@@ -185,3 +187,12 @@ __all__ = [
     "write_gain_file",
     "write_text_file",
 ]
+
+
+class TipOutReserveSettings(SpecModel):
+    """The tip-out torque reserve of a ``[limits]`` table (LQR and MPC settings alike; see
+    :func:`drivesynth.sim.controllers.tip_out_reserve`)."""
+
+    tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
+        default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
+    tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")

@@ -84,8 +84,9 @@ import numpy as np
 from pydantic import AfterValidator, Field, model_validator
 
 from drivesynth.errors import InputError
-from drivesynth.sim.controllers import LinearController
+from drivesynth.sim.controllers import LinearController, tip_out_reserve_shaping
 from drivesynth.spec.common import Num, Pos, SpecModel, Str, problem, read_toml, repo_root, validate_model
+from drivesynth.synth.gains import TipOutReserveSettings
 
 KIND = "lqr"
 SETTINGS_REL = Path("controllers") / "settings" / "lqr.toml"
@@ -158,15 +159,12 @@ def _limit(names: tuple[str, ...]):
     return Annotated[Any, AfterValidator(check)]
 
 
-class LimitsSection(SpecModel):
-    """[limits]: the engine-torque command limits."""
+class LimitsSection(TipOutReserveSettings):
+    """[limits]: the engine-torque command limits and the tip-out reserve."""
 
     u_min: _limit(("closed_throttle",)) = Field(description="the lower engine-torque limit")
     u_max: _limit(("full_load_curve", "full_load_min", "full_load_max")) = Field(
         description="the upper engine-torque limit")
-    tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
-        default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
-    tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")
 
 
 class LqrSettings(SpecModel):
@@ -401,11 +399,8 @@ def closed_loop_matrix(rm, gear: int, ctrl: dict, dt: float) -> np.ndarray:
 
 def _reserve_block(st: LqrSettings, floor: float, ratios: dict):
     """The tip-out reserve of the gain file (engine side per gear -1..5), or None when off."""
-    R = float(st.limits.tip_out_reserve)
-    if R <= 0.0:
-        return None
-    by_gear = [R / float(ratios[str(g)]) if str(g) in ratios else 0.0 for g in ALL_GEARS]
-    return {"floor": floor, "reserve_wheel": R, "reserve_by_gear": by_gear, "tau": float(st.limits.tip_out_reserve_time)}
+    block = tip_out_reserve_shaping(floor, st.limits.tip_out_reserve, st.limits.tip_out_reserve_time, ratios)
+    return None if block is None else {**block, "reserve_wheel": float(st.limits.tip_out_reserve)}
 
 
 def full_load_curve(veh, st: LqrSettings):

@@ -138,7 +138,9 @@ import scipy.sparse as sp
 from pydantic import Field, model_validator
 
 from drivesynth.errors import InputError, SpecError
+from drivesynth.sim.controllers import tip_out_reserve_shaping
 from drivesynth.spec.common import Int, NonNeg, Num, Pos, SpecModel, problem, read_toml, repo_root, validate_model
+from drivesynth.synth.gains import TipOutReserveSettings
 
 KIND = "mpc"
 DEFAULT_SETTINGS_REL = Path("controllers") / "settings" / "mpc.toml"
@@ -178,7 +180,7 @@ class Weights(SpecModel):
         return self
 
 
-class Limits(SpecModel):
+class Limits(TipOutReserveSettings):
     gears: tuple[Int, ...] = Field(description="the gears with an MPC, a list of distinct gears 1..5")
     lower_bound: Literal["closed_throttle", "minus_friction"] = Field(
         description='the lower engine-torque bound, "closed_throttle" or "minus_friction"')
@@ -187,9 +189,6 @@ class Limits(SpecModel):
     slip_speed: Pos = Field(description="the clutch-closed threshold on |omega_e - r omega_v| in rad/s (take-over)")
     release_speed: Pos = Field(description="the clutch-slip threshold on |omega_e - r omega_v| in rad/s while the "
                                            "MPC runs (>= slip_speed)")
-    tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
-        default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
-    tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")
     engage_samples: Annotated[Int, Field(ge=1)] = Field(
         description="the number of samples below slip_speed before the MPC takes over")
 
@@ -661,13 +660,12 @@ class MPCController:
         self.traverse_speed = float(bl.traverse_speed)
         self.traverse_time = float(bl.traverse_time)
         self.delay = int(s.horizon.delay)
-        # the tip-out reserve (drivesynth.sim.controllers.tip_out_reserve), applied to the demand reference
-        R = float(s.limits.tip_out_reserve)
-        self.demand_shaping = None
-        if R > 0.0:
-            ratios = {int(k): float(gd["ratio"]) for k, gd in data["gears"].items()}
-            self.demand_shaping = {"floor": float(self._fr_T.max()), "tau": float(s.limits.tip_out_reserve_time),
-                                   "reserve_by_gear": [R / ratios[g] if g in ratios else 0.0 for g in range(-1, 6)]}
+        # the tip-out reserve (drivesynth.sim.controllers.tip_out_reserve), applied to the demand reference;
+        # its floor is the highest of the torque floor table (0 for "closed_throttle"; with "minus_friction"
+        # a closed-throttle demand of 0 sits above the floor, the law has authority both ways and none applies)
+        self.demand_shaping = tip_out_reserve_shaping(
+            float(self._fr_T.max()), s.limits.tip_out_reserve, s.limits.tip_out_reserve_time,
+            {int(k): float(gd["ratio"]) for k, gd in data["gears"].items()})
         # the longest plausible traverse: 5 x the gap crossed at traverse_speed
         self.gap_samples_max = int(math.ceil(5.0 * 2.0 * self.alpha_b / self.traverse_speed / self.dt))
         self.reset()
