@@ -412,3 +412,21 @@ def test_committed_replay_scenarios_match_their_gain_files(gain, scen):
     sa, sb = a.sample_inputs(), b.sample_inputs()
     for k in sa:
         np.testing.assert_array_equal(sa[k], sb[k])
+
+
+def test_slip_integral_holds_while_the_command_saturates(launch):
+    """The Slip-phase integral of the engine-speed error grows by error x dt per sample while the command is
+    the law's own, and not at all while it is clipped (anti-windup), whatever the actuator does after."""
+    _, _, data = launch
+    ctrl = T.controller_from_gains(data)
+    ph = next(p for p in data["plan"]["phases"] if p["mode"] == "slip")
+    t = 0.5 * (ph["t0"] + ph["t1"])
+    w_ref = float(np.interp(t, ctrl.tn, ctrl.we))
+    ctrl.reset()
+    u = ctrl.output(t, [w_ref - 0.5, 1.0], [0.0])          # a small error: inside the limits
+    assert ctrl.u_min < u < float(np.interp(w_ref, ctrl.fl_w, ctrl.fl_T))
+    ctrl.update(u - 3.0)                                    # the actuator may apply something else
+    assert ctrl._i_err == pytest.approx(0.5 * ctrl.dt)
+    u = ctrl.output(t, [w_ref - 500.0, 1.0], [0.0])        # a huge error: clipped at the full-load curve
+    ctrl.update(u)
+    assert ctrl._i_err == pytest.approx(0.5 * ctrl.dt)      # held

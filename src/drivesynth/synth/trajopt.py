@@ -1472,8 +1472,7 @@ class TrajectoryController:
     def reset(self):
         self._u = None
         self._i_err = 0.0       # integral of (omega_e_ref - omega_e) over the Slip phase [rad]
-        self._i_pending = 0.0   # this sample's increment, kept by update() unless the command saturated
-        self._u_free = None
+        self._i_pending = 0.0   # this sample's increment (0 when the command saturated), added by update()
 
     def output(self, t, y, ref, gear=None):
         we, wv = float(y[0]), float(y[1])
@@ -1502,21 +1501,20 @@ class TrajectoryController:
             u += self.K_neutral * (w_ref - we)
         elif mode == "slip":
             u += self.K_slip * (w_ref - we) + self.K_slip_i * self._i_err
-        self._i_pending = (w_ref - we) * self.dt if mode == "slip" else 0.0
         if mode != "slip":
             self._i_err = 0.0
         hi = float(np.interp(we, self.fl_w, self.fl_T))
-        self._u_free = u
+        u_free = u
         u = min(max(u, self.u_min), hi)
+        # anti-windup: this sample's error is integrated (by update) only when the command is not clipped
+        self._i_pending = (w_ref - we) * self.dt if mode == "slip" and u == u_free else 0.0
         self._u = u
         return u
 
     def update(self, u_applied):
-        ua = float(u_applied)
-        # anti-windup: integrate only while the applied torque is the law's own (not clipped or delayed away)
-        if self._u_free is not None and abs(ua - self._u_free) < 1e-9:
-            self._i_err += self._i_pending
-        self._u = ua
+        self._i_err += self._i_pending
+        self._i_pending = 0.0
+        self._u = float(u_applied)
 
     def step(self, t, y, ref, gear=None):
         u = self.output(t, y, ref, gear)
