@@ -125,6 +125,11 @@ def test_tip_out_reserve_is_causal_and_fades():
     np.testing.assert_allclose(out[250:400], 5.0 * np.exp(-(k + 150) * dt / tau))   # the lever moved to 5th
     np.testing.assert_array_equal(out[400:450], d[400:450])    # off the floor: the demand itself
     np.testing.assert_allclose(out[450:], 5.0 * np.exp(-np.arange(50) * dt / tau))   # a new tip-out restarts it
+    # a run that starts at the floor has had no tip-out: nothing until the demand has been above it
+    start = np.r_[np.zeros(50), np.full(50, 30.0), np.zeros(50)]
+    shaped = tip_out_reserve(start, np.full(150, 2), dt, 0.0, R, tau)
+    np.testing.assert_array_equal(shaped[:100], start[:100])
+    assert shaped[100] == pytest.approx(2.0)
     # causal: the shaped value at k depends on the demand up to k only
     d2 = d.copy()
     d2[300:] = 55.0

@@ -145,23 +145,28 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
 def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
     """The demand with a torque reserve above the closed-throttle floor after each tip-out (causal).
 
-    When the demand falls to within ``band`` N m of ``floor``, the shaped demand becomes
-    max(demand, floor + R_g exp(-(t - t_tip) / tau)), R_g = ``reserve_by_gear[g + 1]`` for the gear
-    lever g of the sample (gears -1..5); it ends when the demand leaves the floor.  A law that would sit
-    at the floor keeps torque on both sides for the shuffle after the step, fading out slower than it.
+    When the demand falls from above to within ``band`` N m of ``floor`` (a tip-out), the shaped demand
+    becomes max(demand, floor + R_g exp(-(t - t_tip) / tau)), R_g = ``reserve_by_gear[g + 1]`` for the
+    gear lever g of the sample (gears -1..5); it ends when the demand leaves the floor.  A run that starts
+    at the floor has had no tip-out and gets none.  A law that would sit at the floor keeps torque on both
+    sides for the shuffle after the step, fading out slower than it.
     """
     d = np.asarray(demand, float)
     g = np.asarray(gear).astype(int)
     out = d.copy()
-    k0 = -1
+    k0 = -1           # sample of the tip-out being shaped (-1: none)
+    above = False     # the demand was above the floor band at some earlier sample of this stretch
     for k in range(d.size):
         if d[k] <= floor + band:
-            if k0 < 0:
+            if k0 < 0 and above:
                 k0 = k
-            R = float(reserve_by_gear[min(max(g[k] + 1, 0), len(reserve_by_gear) - 1)])
-            out[k] = max(d[k], floor + R * np.exp(-(k - k0) * dt / tau))
+            above = False
+            if k0 >= 0:
+                R = float(reserve_by_gear[min(max(g[k] + 1, 0), len(reserve_by_gear) - 1)])
+                out[k] = max(d[k], floor + R * np.exp(-(k - k0) * dt / tau))
         else:
             k0 = -1
+            above = True
     return out
 
 
