@@ -101,6 +101,7 @@ def test_events_from_the_demand_tables():
 BAD_CAMPAIGNS = [
     ('gain = 4.0 }', 'gain = 4.0, kp = 1 }', "controllers.damper.kp: unknown key"),
     ('gain = 4.0 }', 'gain = [4.0, 2.0] }', "controllers.damper.gain: lists 2 gains"),
+    ('gain = 4.0 }', 'gain = [4.0, "a"] }', "controllers.damper.gain: must be a number or a list of five"),
     ('kind = "damper", gain = 4.0', 'kind = "lqr", gain = 4.0', "controllers.damper.kind: unknown controller kind"),
     ('damper = { kind = "damper", gain = 4.0 }', 'damper = "controllers/gains/nope.json"',
      "controllers.damper: gain file not found"),

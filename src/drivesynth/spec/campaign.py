@@ -124,11 +124,20 @@ class OpenLoop(SpecModel):
     kind: Literal["open_loop"] = Field(description='the controller kind "open_loop"')
 
 
+def _damper_gain(v):
+    """One gain or a list of gains, numbers only (bools are not numbers here)."""
+    num = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)
+    if num(v) or (isinstance(v, list) and all(num(x) for x in v)):
+        return [float(x) for x in v] if isinstance(v, list) else float(v)
+    raise problem("must be a number or a list of five numbers", "give gain = K or gain = [K1, K2, K3, K4, K5] "
+                  "(N m s/rad, one per forward gear)", got=v)
+
+
 class Damper(SpecModel):
     """``{ kind = "damper", gain = K }``: T_e = T_demand - K (omega_e - r omega_vehicle), 100 Hz."""
 
     kind: Literal["damper"] = Field(description='the controller kind "damper"')
-    gain: Num | list[Num] = Field(
+    gain: Annotated[Num | list[Num], BeforeValidator(_damper_gain)] = Field(
         description="the damper gain K in N m s/rad (any sign; negative destabilises), or five, one per gear 1..5")
     u_min: Num = Field(default=-60.0, description="the lower limit of the commanded engine torque in N m")
     u_max: Num = Field(default=145.0, description="the upper limit of the commanded engine torque in N m")
