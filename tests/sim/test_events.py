@@ -7,7 +7,6 @@ import json
 import math
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -182,11 +181,10 @@ DEAD_ZONE = {"clutch.mu_s": 0.35, "clutch.stick_band": 0.01}
 def test_chatter_never_hangs_fast(veh, tmp_path, overrides, amplitude):
     s = _edge_scenario(veh, tmp_path / "edge.toml", duration=1.0, amplitude=amplitude, overrides=overrides)
     v = s.apply_to(veh)
-    t0 = time.perf_counter()
     res = simulate(v, s)
-    wall = time.perf_counter() - t0
-    assert wall < 20.0
     c = res.counters
+    # bounded work instead of a wall clock: a healthy 1 s run takes ~7 300 rhs evaluations
+    assert c["rhs_evaluations"] < 50_000
     assert c["status"] == "ok" or c["chatter_samples"] > 0
     assert c["status"] not in ("non-finite state", "step size underflow")
     assert res.t.size == round(1.0 / 0.001) + 1
@@ -221,10 +219,9 @@ def test_chatter_friction_never_generates_power(veh, tmp_path):
 def test_chatter_reference_completes_the_run(veh, tmp_path):
     s = _edge_scenario(veh, tmp_path / "edge.toml", duration=0.4, amplitude=1.0, overrides=DEAD_ZONE)
     v = s.apply_to(veh)
-    t0 = time.perf_counter()
     ref = simulate(v, s, method="reference")
-    assert time.perf_counter() - t0 < 30.0
     c = ref.counters
+    assert c["rhs_evaluations"] < 60_000              # ~8 100 for 0.4 s when healthy
     assert c["status"] == "ok" or c["chatter_samples"] > 0
     assert ref.t.size == round(0.4 / 0.001) + 1
     if c["chatter_samples"] > 0:

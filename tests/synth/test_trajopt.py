@@ -297,20 +297,17 @@ def test_launch_replay_on_Hm_and_HM(veh, launch):
 # ---------------------------------------------------------------------------
 
 
-def test_warm_resolve_is_faster_and_feasible(veh, shift):
+def test_warm_resolve_takes_fewer_iterations_and_is_feasible(veh, shift):
     opt, sol, _ = shift
     base = sol
     new = T.settings_with(opt.settings, {"condition.speed_kmh": 36.0}).condition
-    cold, warm = [], []
-    for _ in range(3):
-        cold.append(opt.solve(new, warm=False))
-        opt.last = base
-        warm.append(opt.solve(new, warm=True))
-    assert all(s.stats[0]["success"] for s in cold + warm)
-    assert warm[-1].stats[0]["iterations"] < cold[-1].stats[0]["iterations"]
-    assert min(s.wall_s for s in warm) < min(s.wall_s for s in cold)
-    w = warm[-1]
-    assert sum(w.T) == pytest.approx(sum(cold[-1].T), rel=1e-4)            # the same optimum
+    cold = opt.solve(new, warm=False)
+    opt.last = base
+    w = opt.solve(new, warm=True)
+    assert cold.stats[0]["success"] and w.stats[0]["success"]
+    # iterations, not wall time: timing is benchmarks/bench_synthesis.py's (trajopt_warm_s vs trajopt_cold_s)
+    assert w.stats[0]["iterations"] < cold.stats[0]["iterations"]
+    assert sum(w.T) == pytest.approx(sum(cold.T), rel=1e-4)            # the same optimum
     # the new trajectory is the new condition's, and it replays within the constraints on H_m
     data = T._content(opt, w, "shift")
     data["schedule"]["initial"]["speed_kmh"] = 36.0
