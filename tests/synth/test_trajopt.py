@@ -266,8 +266,16 @@ def test_clutch_shift_replay_on_Hm_and_HM(veh, shift_clutch):
     assert [(c[1], c[2]) for c in _events(hm_, "clutch")][-1] == ("Slip", "Close")
 
 
+def _design_vehicle(veh, data):
+    """The car the plan was designed on ([design] M_v: the spec vehicle at another mass)."""
+    m = data["settings"]["design"].get("M_v")
+    return veh if m is None else veh.model_copy_with({"body.M_v": m}, label="design.M_v", key_prefix="")
+
+
 def test_launch_replay_on_Hm_and_HM(veh, launch):
     _, sol, data = launch
+    assert data["settings"]["design"]["M_v"] == 1450.0           # designed laden (launch.toml)
+    veh = _design_vehicle(veh, data)                               # replayed at its design point
     scen = T.scenario_from_gains(data)
     res = simulate(veh, scen, model="Hm")
     assert res.ok

@@ -109,6 +109,10 @@ class DesignSection(SpecModel):
 
     name: Str = Field(description="the gain file's name")
     dt: Pos = Field(description="the ECU sample time in s (the feedforward is played at this rate)")
+    M_v: Pos | None = Field(
+        default=None, description="the vehicle mass in kg the plan is designed on (default: the vehicle spec's "
+                                  "body.M_v); the plan is timed for it, so a launch designed at the kerb mass locks "
+                                  "up at a lower engine speed in a laden car")
 
 
 class ShiftDesign(DesignSection):
@@ -880,9 +884,15 @@ class _Optimizer:
     kind = ""
 
     def __init__(self, veh, settings, rm=None):
-        self.veh = veh
+        self.veh = veh                      # the spec vehicle (its hash goes into the gain file)
         self.settings = settings
-        self.hm = hm_numbers(veh, rm)
+        m = settings.design.M_v
+        if m is not None and float(m) != float(veh.body.M_v):
+            # the plan's design point: the same car at another mass (H_m is reduced for it)
+            dv = veh.model_copy_with({"body.M_v": float(m)}, label=f"{settings.source}: design.M_v", key_prefix="")
+            self.hm = hm_numbers(dv)
+        else:
+            self.hm = hm_numbers(veh, rm)
         self.dt = float(settings.design.dt)
         self.phases, self.has_clutch = self._phases()
         self.idx, self.nx, self.nu = _layout(self.has_clutch)
