@@ -44,6 +44,17 @@ EXPLAIN = {
     "bl_max_impact_speed": "largest relative speed at a backlash contact, the clunk (rad/s); lower is better",
     "energy_residual": "relative error of the whole-driveline energy balance (a check of the simulation)",
     "vdv": "vibration dose value of the ISO 2631 Wd-weighted acceleration (m/s^1.75); lower is better",
+    "manoeuvre_time": "shifts and launches: from the start of the manoeuvre to the last gear change or clutch "
+                      "lock-up (s); lower is better",
+    "manoeuvre_peak_jerk": "shifts and launches: largest |da/dt| of the 10 Hz low-passed acceleration from the start "
+                           "of the manoeuvre to 0.3 s after its end, the shunt (m/s^3); lower is better",
+    "manoeuvre_impact_speed": "shifts and launches: largest relative speed at a backlash contact during the manoeuvre, "
+                              "the clonk (rad/s); lower is better",
+    "omega_e_min": "shifts and launches: lowest engine speed from the start of the manoeuvre (rad/s); a stall shows "
+                   "here; higher is better",
+    "clutch_energy": "shifts and launches: energy dissipated by the slipping clutch (J), its wear; lower is better",
+    "post_shift_pp": "shifts and launches: peak-to-peak of the low-passed acceleration in the 1 s after the end, the "
+                     "shuffle left behind (m/s^2); lower is better",
 }
 
 

@@ -85,6 +85,8 @@ GAIN_FILE_KEYS = ("A", "B", "C", "D", "dt")
 N_GEARS = 7  # a gear-scheduled gain file stacks one matrix per gear -1..5
 #: The synthesis gain-file format (``drivesynth.synth.gains.FORMAT``; the spec layer does not import synth).
 GAINS_FORMAT = "drivesynth-gains/1"
+#: Gain-file kinds that carry a plan (a schedule of their own): a campaign replays them with ``plan =``.
+PLAN_KINDS = ("shift", "launch")
 
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -226,6 +228,9 @@ class ScenarioEntry(SpecModel):
     file: Str | None = Field(default=None, description="a scenario name in specs/scenarios/ or a path to a scenario .toml")
     spec: dict[Str, Any] | None = Field(
         default=None, description="an inline scenario: the [scenario], [initial] and [inputs] tables of a scenario spec")
+    plan: Str | None = Field(
+        default=None, description="a shift or launch gain file (drivesynth design shift|launch): its replay scenario "
+                                  "(the plan's T_e feedforward, P_clutch and gear lever), always in step with the file")
     scenario_class: ScenarioClass = Field(
         alias="class", description=f"the scenario class, one of {', '.join(SCENARIO_CLASSES)}")
     events: tuple[NonNeg, ...] | None = Field(
@@ -234,10 +239,12 @@ class ScenarioEntry(SpecModel):
 
     @model_validator(mode="after")
     def _cross(self) -> ScenarioEntry:
-        if (self.file is None) == (self.spec is None):
-            raise problem("needs exactly one of file and spec",
-                          'give file = "tip_in_2nd" (a scenario file) or a [scenarios.NAME.spec] table, not both',
-                          got=_Raw("both" if self.file is not None else "neither"), key="file")
+        given = [k for k in ("file", "spec", "plan") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise problem("needs exactly one of file, spec and plan",
+                          'give file = "tip_in_2nd" (a scenario file), a [scenarios.NAME.spec] table or '
+                          'plan = "controllers/gains/shift_default.json" (a shift / launch plan), only one',
+                          got=_Raw(" and ".join(given) if given else "none"), key="file")
         return self
 
 
@@ -408,6 +415,7 @@ class Campaign(SpecDocument):
     _scenario_specs: dict[str, Scenario] = PrivateAttr(default_factory=dict)
     _gains: dict[str, dict] = PrivateAttr(default_factory=dict)
     _requirement_paths: tuple[Path, ...] = PrivateAttr(default=())
+    _plans: dict[str, dict] = PrivateAttr(default_factory=dict)   # scenario name -> {"path", "kind", "t_start"}
 
     @model_validator(mode="after")
     def _cross(self) -> Campaign:
@@ -470,6 +478,11 @@ class Campaign(SpecDocument):
     def requirement_paths(self) -> tuple[Path, ...]:
         return self._requirement_paths
 
+    @property
+    def plans(self) -> dict[str, dict]:
+        """The scenarios that replay a shift / launch plan: name -> {"path", "kind", "name", "t_start"}."""
+        return self._plans
+
     # -- resolution (files the campaign refers to) ---------------------------
 
     def resolve(self) -> Campaign:
@@ -523,6 +536,18 @@ class Campaign(SpecDocument):
                                          f"{known}") from None
                 data = read_toml(p)
                 scen = Scenario.from_dict(data, source=p)
+            elif entry.plan is not None:
+                g = _load_gain_file(entry.plan, base, root, file, f"{key}.plan", veh)
+                if g.get("kind") not in PLAN_KINDS:
+                    raise spec_error(file, f"{key}.plan", f"is a {g.get('kind')} gain file, not a plan", entry.plan,
+                                     "give a shift or launch gain file (drivesynth design shift | launch)")
+                # the replay scenario is the plan's own schedule (the synthesis layer owns its format)
+                from ..synth.trajopt import scenario_dict
+
+                scen = Scenario.from_dict(scenario_dict(g, name=f"plan_{g['name']}"),
+                                          source=f"{file}: {key}.plan ({g['_path']})")
+                self._plans[name] = {"path": g["_path"], "kind": g["kind"], "name": g["name"],
+                                     "t_start": float(g["plan"]["t_start"])}
             else:
                 scen = Scenario.from_dict(entry.spec, source=f"{file}: {key}.spec")
             if entry.events is not None:
@@ -570,12 +595,31 @@ class Campaign(SpecDocument):
                                      "{ uniform = [0.9, 1.1], relative = true }")
                 for v in _extremes(spec, nom, key):
                     veh.model_copy_with({key: v}, label=f"{file} ({shown} = {fmt_value(v)})", key_prefix="")
+        # a plan's controller plays its own plan: it runs on that plan's scenario only
+        for j, c in enumerate(sw.controllers):
+            g = self._gains.get(c)
+            if g is None or g.get("kind") not in PLAN_KINDS:
+                continue
+            for name in sw.scenarios:
+                if self._plans.get(name, {}).get("path") != g["_path"]:
+                    raise spec_error(file, f"{pre}.controllers[{j}]",
+                                     f"is the {g['kind']} plan {Path(g['_path']).name}, which plays its own schedule "
+                                     f"and cannot run scenario {name}", c,
+                                     f'add a [scenarios.NAME] table with plan = "{self.controllers[c].file}" '
+                                     "and give this sweep that scenario only")
         # operating points
         for name in sw.scenarios:
             scen = self._scenario_specs[name]
             gear_table = isinstance(scen.inputs.gear, _Table)
             for j, (g, v) in enumerate(sw.operating_points()):
                 key = f"{pre}.points[{j}]" if sw.points is not None else f"{pre}.gears"
+                if name in self._plans and (g is not None or v is not None):
+                    if sw.points is None:
+                        key = f"{pre}.gears" if g is not None else f"{pre}.speeds_kmh"
+                    raise spec_error(file, key, f"moves scenario {name} off its plan's condition (gear "
+                                     f"{scen.initial.gear}, {fmt_value(scen.initial.speed_kmh)} km/h)", [g, v],
+                                     "remove gears and speeds from this sweep: a plan is designed for one "
+                                     "condition (design it again for another: drivesynth design shift)")
                 if g is not None and gear_table:
                     raise spec_error(file, key, f"sets the gear, but scenario {name} changes gear (a gear table)",
                                      g, f"remove the gears from this sweep or move {name} to a sweep without them")

@@ -36,6 +36,7 @@ from ..errors import InputError, SpecError
 from ..spec.campaign import INPUT_PARAMETERS, Campaign, Factor, GainFile, nominal_value, scale_value
 from ..spec.scenario import Scenario, _Table
 from .backlash import BACKLASH_KEYS
+from .manoeuvre import MANOEUVRE_INDEX_KEYS
 
 #: Event detection from the scenario's inputs (when a scenario gives no events):
 #: a T_e table segment changing by at least this much (N m) ...
@@ -69,7 +70,7 @@ PER_EVENT_KEYS = (
     "t0", "delta", "response_delay", "rise_time", "peak_jerk", "first_shuffle_pp", "first_shuffle_pp_rel",
     "shuffle_frequency_hz", "damping_ratio", "settling_time", "overshoot", "shuffle_band_energy", "vdv",
 )
-INDEX_KEYS = SIM_KEYS[1:] + TRACE_KEYS + EVENT_AGG_KEYS + BACKLASH_KEYS
+INDEX_KEYS = SIM_KEYS[1:] + TRACE_KEYS + EVENT_AGG_KEYS + BACKLASH_KEYS + MANOEUVRE_INDEX_KEYS
 PARAM_PREFIX = "param."
 
 
@@ -111,6 +112,7 @@ class Context:
     scenarios: dict                   # name -> Scenario
     controllers: dict                 # name -> controller spec dict (kind, ...)
     campaign_source: str = "<memory>"
+    plan_starts: dict = field(default_factory=dict)   # scenario name -> the plan's t_start (plan = scenarios)
 
     @classmethod
     def of(cls, campaign: Campaign) -> Context:
@@ -122,7 +124,8 @@ class Context:
                                "gains": {k: v for k, v in g.items() if k != "_path"}}
             else:
                 ctrls[name] = c.model_dump()
-        return cls(campaign.vehicle, dict(campaign.scenario_specs), ctrls, campaign.source)
+        starts = {name: p["t_start"] for name, p in campaign.plans.items()}
+        return cls(campaign.vehicle, dict(campaign.scenario_specs), ctrls, campaign.source, starts)
 
 
 def _spawn_key(name: str) -> int:
@@ -306,6 +309,7 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     from ..sim.simulate import simulate
     from .backlash import backlash_report
     from .indices import trace_indices
+    from .manoeuvre import manoeuvre_indices
 
     base = ctx.scenarios[case.scenario]
     scen = modified_scenario(base, case.gear, case.speed_kmh, case.params,
@@ -382,6 +386,7 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     row["shuffle_band_energy"] = _nanmax(e["shuffle_band_energy"] for e in evs)
     row["event_vdv"] = _nanmax(e["vdv"] for e in evs)
     row.update(bl.figures())
+    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario)))
     for i, e in enumerate(evs, start=1):
         for k in PER_EVENT_KEYS:
             row[f"e{i}.{k}"] = float(e[k])

@@ -27,6 +27,8 @@ INDEX_UNITS = {
     "shuffle_frequency_hz": "Hz", "damping_ratio": "", "settling_time": "s", "overshoot": "",
     "shuffle_band_energy": "m^2/s^3", "event_vdv": "m/s^1.75", "a0": "m/s^2", "a_ss": "m/s^2",
     "delta": "m/s^2", "t0": "s", "t_end": "s",
+    "manoeuvre_time": "s", "manoeuvre_peak_jerk": "m/s^3", "manoeuvre_impact_speed": "rad/s",
+    "post_shift_pp": "m/s^2", "omega_e_min": "rad/s", "clutch_energy": "J",
 }
 
 

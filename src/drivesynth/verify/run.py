@@ -31,6 +31,7 @@ from ..spec.campaign import Campaign, campaign_path, load_campaign
 from ..spec.requirements import Requirements, load_requirements
 from .cases import EVENT_AGG_KEYS, META_KEYS, PARAM_PREFIX, PER_EVENT_KEYS, SIM_KEYS, TRACE_KEYS, Context, expand
 from .backlash import BACKLASH_KEYS
+from .manoeuvre import MANOEUVRE_KEYS
 from .sweep import default_workers, run_cases
 from .verdicts import check_requirements, evaluate_all, index_statistics
 
@@ -71,12 +72,12 @@ def load_campaign_requirements(campaign: Campaign) -> list[Requirements]:
 
 
 def columns(rows: list[dict]) -> list[str]:
-    """The CSV column order: identity, parameters, simulation, indices, backlash, per-event."""
+    """The CSV column order: identity, parameters, simulation, indices, backlash, manoeuvre, per-event."""
     params = sorted({k for r in rows for k in r if k.startswith(PARAM_PREFIX)})
     n_ev = max((int(r.get("n_events", 0)) for r in rows), default=0)
     per_ev = [f"e{i}.{k}" for i in range(1, n_ev + 1) for k in PER_EVENT_KEYS]
     return list(META_KEYS) + params + list(SIM_KEYS) + list(TRACE_KEYS) + list(EVENT_AGG_KEYS) \
-        + list(BACKLASH_KEYS) + per_ev
+        + list(BACKLASH_KEYS) + list(MANOEUVRE_KEYS) + per_ev
 
 
 def _cell(v) -> str:

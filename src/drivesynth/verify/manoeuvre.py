@@ -1,0 +1,121 @@
+"""Gear-shift and launch indices: what a shift or launch controller is judged on.
+
+A case is a **manoeuvre** when its scenario changes the gear lever or the
+clutch pressure, or starts with the clutch not closed (a launch).  Pedal-step
+indices (verify.indices) do not apply to it; these do:
+
+* ``man_t0``: the manoeuvre starts at a plan's ``t_start`` when the scenario
+  replays a shift / launch plan (``plan =`` in the campaign); otherwise, for
+  a launch (the clutch not closed at t = 0), the first sample at which
+  P_clutch leaves its initial value (the engagement starts); for a shift,
+  the first sample at which T_e, P_clutch or the gear lever leaves its
+  initial value (the torque reduction or the clutch opening starts).
+* ``man_t1``: the manoeuvre ends at the last gearbox transition or the last
+  clutch lock-up (Slip -> Close) after ``man_t0``.
+* ``manoeuvre_time = man_t1 - man_t0`` [s]: for a launch the lock-up time
+  after the engagement starts (0.5 to 1 s is usual), for a shift with torque
+  interruption the whole shift (0.5 to 1 s), see
+  shared/reference/vehicle-parameters.md.  NaN when it never ends.
+* ``lockup``: 1 when the run ends with the clutch closed and a gear engaged.
+* ``manoeuvre_peak_jerk`` [m/s^3]: max |d a_f / dt| with a_f the 10 Hz
+  zero-phase low-pass of the acceleration (the same filter as the pedal-step
+  peak jerk), over [man_t0, man_t1 + 0.3 s]: the shunt of the engagement.
+* ``manoeuvre_impact_speed`` [rad/s]: the largest backlash contact speed
+  (any contact: crossing, rebound or closure) in [man_t0, man_t1 + 0.3 s].
+* ``post_shift_pp`` [m/s^2]: peak-to-peak of a_f over the 1 s after
+  ``man_t1`` (the shuffle the engagement leaves).
+* ``omega_e_min`` [rad/s]: the lowest engine speed from ``man_t0`` to the
+  end of the run (a stall shows here first).
+* ``clutch_energy`` [J]: the energy the clutch dissipates while slipping
+  over the run, the integral of eq. 28's slip power P_th (the simulator's
+  clutch power check, ``res.clutch_power.slip_loss_J``).
+
+Non-manoeuvre cases get NaN for all of them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..models.detailed import layout as L
+
+#: the judged / plotted indices, then the window they were taken over
+MANOEUVRE_INDEX_KEYS = ("manoeuvre_time", "lockup", "manoeuvre_peak_jerk", "manoeuvre_impact_speed",
+                        "post_shift_pp", "omega_e_min", "clutch_energy")
+MANOEUVRE_KEYS = MANOEUVRE_INDEX_KEYS + ("man_t0", "man_t1")
+
+#: after the manoeuvre's end, the window of the engagement shunt [s]
+SHUNT_WINDOW = 0.3
+#: after the manoeuvre's end, the window of the post-shift shuffle [s]
+POST_WINDOW = 1.0
+
+
+def is_manoeuvre(scen) -> bool:
+    """True when the scenario shifts, opens / closes the clutch or launches."""
+    if scen.initial.clutch != "close":
+        return True
+    u = scen.sample_inputs(scen.n_samples)
+    return bool(np.any(u["gear"] != u["gear"][0]) or np.any(u["P_clutch"] != u["P_clutch"][0]))
+
+
+def manoeuvre_start(scen, plan_start: float | None = None) -> float:
+    """``man_t0`` (see the module docstring); NaN when the scenario is not a manoeuvre."""
+    if plan_start is not None:
+        return float(plan_start)
+    if not is_manoeuvre(scen):
+        return math.nan
+    u = scen.sample_inputs(scen.n_samples)
+    names = ("P_clutch",) if scen.initial.clutch != "close" else ("T_e", "P_clutch", "gear")
+    first = scen.n_samples
+    for nm in names:
+        v = np.asarray(u[nm], float)
+        moved = np.flatnonzero(v != v[0])
+        if moved.size:
+            first = min(first, int(moved[0]))
+    if first >= scen.n_samples:
+        return 0.0          # a launch with the pressure applied from t = 0
+    return first * scen.dt
+
+
+def manoeuvre_indices(res, scen, plan_start: float | None = None) -> dict[str, float]:
+    """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result."""
+    from .indices import lowpass_zero_phase
+
+    out = {k: math.nan for k in MANOEUVRE_KEYS}
+    t0 = manoeuvre_start(scen, plan_start)
+    if math.isnan(t0):
+        return out
+    t = res.t
+    ev = res.events_table()
+    ends = [e["time"] for e in ev if e["time"] >= t0 - 1e-9 and (
+        e["fsm"] == "gearbox" or (e["fsm"] == "clutch" and e["to"] == "Close"))]
+    cl = res["clutch"]
+    locked = bool(cl[-1] == L.CLUTCH_CLOSE and res["gearbox"][-1] != 0)
+    out["man_t0"] = t0
+    out["lockup"] = 1.0 if locked else 0.0
+    t1 = max(ends) if ends else math.nan
+    if locked and not math.isnan(t1):
+        out["man_t1"] = t1
+        out["manoeuvre_time"] = t1 - t0
+    t_hi = (t1 if not math.isnan(t1) else t[-1]) + SHUNT_WINDOW
+    a = res["a_vehicle"]
+    fs = 1.0 / (t[1] - t[0])
+    af = lowpass_zero_phase(a, fs, 10.0)
+    jf = np.gradient(af, t)
+    m = (t >= t0) & (t <= t_hi)
+    out["manoeuvre_peak_jerk"] = float(np.max(np.abs(jf[m]))) if np.any(m) else math.nan
+    imp = [abs(float(e.get("value", 0.0))) for e in ev if e["fsm"] == "backlash" and e["to"] != "Free"
+           and t0 - 1e-9 <= e["time"] <= t_hi]
+    out["manoeuvre_impact_speed"] = max(imp, default=0.0)
+    if not math.isnan(out["man_t1"]):
+        mp = (t >= t1) & (t <= t1 + POST_WINDOW)
+        out["post_shift_pp"] = float(np.ptp(af[mp])) if np.count_nonzero(mp) > 1 else math.nan
+    we = res["omega_e"]
+    out["omega_e_min"] = float(np.min(we[t >= t0 - 1e-12]))
+    out["clutch_energy"] = float(res.clutch_power.slip_loss_J)      # eq. 28's P_th, integrated by the simulator
+    return out
+
+
+__all__ = ["MANOEUVRE_INDEX_KEYS", "MANOEUVRE_KEYS", "is_manoeuvre", "manoeuvre_indices", "manoeuvre_start"]
