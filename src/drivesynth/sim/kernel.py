@@ -258,8 +258,17 @@ def integrate_interval(t0, t1, x, u, mode, mem, P, atol, rtol, work, cnt, ev,
                     search = True
                     break
             elif r0 < 0.0 and guard_rate(i, mode, mem, K[6]) > 0.0:
-                search = True
-                break
+                # the guard turned around inside the step: it can have dipped below zero only if it
+                # was within reach of it; the reach is bounded by the step times the fastest
+                # descent among the seven stage rates, with a factor of 2 for what they miss
+                fall = -r0
+                for s in range(1, 6):
+                    rs = -guard_rate(i, mode, mem, K[s])
+                    if rs > fall:
+                        fall = rs
+                if min(g0[i], gend[i]) <= 2.0 * h * fall:
+                    search = True
+                    break
         slot = -1
         th = 1.0
         if search:
