@@ -103,3 +103,14 @@ def test_report_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "summary.json" in err[0] and "fix:" in err[0]
     assert report_main(["report", str(tmp_path / "nope")]) == 2
+
+
+def test_report_is_the_same_drawn_by_one_or_two_processes(verified):
+    """The figures may be drawn by a process pool: the report's text does not depend on it (but for the
+    footer's own timing)."""
+    _, out = verified
+    one = report_html.build_report(out, compare_models=False, workers=1)
+    two = report_html.build_report(out, compare_models=False, workers=2)
+    strip = lambda s: re.sub(r"report \d+\.\d s\)", "report - s)", s)  # noqa: E731
+    assert strip(one) == strip(two)
+    assert one.count("<img") >= 3

@@ -1,7 +1,7 @@
 """The ``regress`` and ``report`` verbs (wired into ``drivesynth.cli`` by :func:`add_parsers`).
 
     drivesynth regress BASELINE CURRENT [--rtol R] [--atol A] [--all]
-    drivesynth report DIR [--campaign CAMPAIGN] [--no-compare]
+    drivesynth report DIR [--campaign CAMPAIGN] [--no-compare] [--workers N]
 
 Exit status: regress 0 no regression, 1 a regression, 2 bad input;
 report 0 written, 2 bad input.  Nothing heavy is imported at import time.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import run_cli
+from ..errors import InputError, run_cli
 
 
 def cmd_regress(args) -> int:
@@ -27,7 +27,9 @@ def cmd_report(args) -> int:
     from .html import write_report
 
     t0 = time.perf_counter()
-    p = write_report(args.dir, campaign=args.campaign, compare_models=not args.no_compare)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: must be >= 1; fix: give a positive number of processes")
+    p = write_report(args.dir, campaign=args.campaign, compare_models=not args.no_compare, workers=args.workers)
     print(f"wrote {p} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
@@ -56,6 +58,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--campaign", metavar="CAMPAIGN",
                    help="campaign file to replay the worst cases from (default: the one summary.json names)")
     s.add_argument("--no-compare", action="store_true", help="leave out the H_m vs H_M comparison (faster)")
+    s.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes drawing the figures (default: all cores; the report is the same for any N)")
     s.set_defaults(func=cmd_report)
 
 

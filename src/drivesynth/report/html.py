@@ -80,6 +80,40 @@ def _png(fig, dpi=80) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+#: What the figure tasks read (set by build_report before the pool forks; workers inherit it).
+_SHARED: dict = {}
+
+
+def _pool(workers):
+    """A fork-based process pool for the figures, or None (one worker, or no fork on this platform)."""
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n <= 1 or "fork" not in mp.get_all_start_methods():
+        return None
+    _plt()          # imported once here: the forked workers inherit it
+    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
+
+
+class _Now:
+    """A finished "future" (the figures drawn here, without a pool)."""
+
+    def __init__(self, value):
+        self._v = value
+
+    def result(self):
+        return self._v
+
+
+def _submitter(pool):
+    """submit(fn, *args) -> an object with .result(): on the pool, or called at once without one."""
+    if pool is None:
+        return lambda fn, *a: _Now(fn(*a))
+    return pool.submit
+
+
 def _img(b64: str, alt: str, width: str = "100%") -> str:
     return f'<img alt="{html.escape(alt)}" style="max-width:{width}" src="data:image/png;base64,{b64}">'
 
@@ -319,9 +353,8 @@ def _boxplot_index(rows, key, classes, ctrls, req_lines):
     return _png(fig, dpi=70)
 
 
-def _section_distributions(summary, rows) -> str:
+def _section_distributions(summary, rows, submit=_submitter(None)) -> str:
     from ..verify.cases import INDEX_KEYS
-    from ..verify.cli import INDEX_UNITS
 
     classes = sorted({r["class"] for r in rows})
     ctrls = sorted({r["controller"] for r in rows}, key=lambda c: (c != "open_loop", c))
@@ -338,19 +371,33 @@ def _section_distributions(summary, rows) -> str:
            "case are listed at the end.</p>"]
     keys = [k for k in EXPLAIN if k in INDEX_KEYS] + [k for k in INDEX_KEYS if k not in EXPLAIN]
     const = []
-    for k in keys:
-        v = np.array([_f(r.get(k)) for r in rows])
-        fin = v[np.isfinite(v)]
-        if fin.size == 0 or np.all(fin == fin[0]):
+    blocks = [f.result() for f in [submit(_dist_block, k, classes, ctrls, req_lines.get(k, [])) for k in keys]]
+    for k, b in zip(keys, blocks):
+        if b is None:
+            v = np.array([_f(r.get(k)) for r in rows])
+            fin = v[np.isfinite(v)]
             const.append(f"{k} = {_fmt(float(fin[0])) if fin.size else 'nan'}")
-            continue
-        unit = INDEX_UNITS.get(k, "")
-        out.append(f"<h3>{_e(k)}{f' [{_e(unit)}]' if unit else ''}</h3>")
-        if k in EXPLAIN:
-            out.append(f'<p class="small">{_e(EXPLAIN[k])}</p>')
-        out.append(_img(_boxplot_index(rows, k, classes, ctrls, req_lines.get(k, [])), f"distribution of {k}"))
+        else:
+            out.append(b)
     if const:
         out.append(f'<p class="small">Same value in every case: {_e(", ".join(const))}.</p>')
+    return "\n".join(out)
+
+
+def _dist_block(key, classes, ctrls, req_lines) -> str | None:
+    """The heading, explanation and box plot of one index (None: the same value in every case)."""
+    from ..verify.cli import INDEX_UNITS
+
+    rows = _SHARED["rows"]
+    v = np.array([_f(r.get(key)) for r in rows])
+    fin = v[np.isfinite(v)]
+    if fin.size == 0 or np.all(fin == fin[0]):
+        return None
+    unit = INDEX_UNITS.get(key, "")
+    out = [f"<h3>{_e(key)}{f' [{_e(unit)}]' if unit else ''}</h3>"]
+    if key in EXPLAIN:
+        out.append(f'<p class="small">{_e(EXPLAIN[key])}</p>')
+    out.append(_img(_boxplot_index(rows, key, classes, ctrls, req_lines), f"distribution of {key}"))
     return "\n".join(out)
 
 
@@ -409,9 +456,9 @@ def _worst_cases(summary):
     return seen
 
 
-def _section_worst(summary, camp, stored_rows) -> tuple[str, str, dict]:
-    from ..verify.cases import Context, expand, find_case, run_case
-
+def _section_worst(summary, camp, futures=None) -> tuple[str, str, dict]:
+    """Section 4 and 5; ``futures``: the results of :func:`_worst_block` per worst case, in the order of
+    :func:`_worst_cases` (default: computed here)."""
     worst = _worst_cases(summary)
     out = ['<h2 id="worst">4. Worst cases: time traces</h2>',
            '<p class="explain">Every case that is the worst case of some requirement, re-simulated from its '
@@ -431,46 +478,71 @@ def _section_worst(summary, camp, stored_rows) -> tuple[str, str, dict]:
         out.append("<p>The campaign file was not found, so the worst cases could not be replayed.</p>")
         bl.append("</table>")
         return "\n".join(out), "\n".join(bl), energy
-    ctx = Context.of(camp)
-    cases = expand(camp)
-    by_id = {r["case_id"]: r for r in stored_rows}
-    for cid, reqs in worst.items():
-        case = find_case(cases, cid)
-        cr = run_case(case, ctx, keep=True)
-        r = cr.row
-        st = by_id.get(cid, {})
-        same = all(abs(_f(st.get(k)) - _f(r.get(k))) <= 1e-9 * max(1.0, abs(_f(r.get(k))))
-                   or (math.isnan(_f(st.get(k))) and math.isnan(_f(r.get(k))))
-                   for k in ("peak_jerk", "first_shuffle_pp", "damping_ratio", "energy_residual")) if st else None
-        energy[cid] = cr.result.energy.as_dict()
-        links = ", ".join(f'<a href="#req-{_e(x)}">{_e(x)}</a>' for x in reqs)
-        params = ", ".join(f"{k} = {_fmt(v, 5) if not isinstance(v, list) else '[' + ', '.join(_fmt(x, 3) for x in v) + ']'}"
-                           for k, v in case.params.items()) or "nominal"
-        out.append(f'<h3 id="{_anchor(cid)}">{_e(cid)}: {_e(r["controller"])} on {_e(r["scenario"])} '
-                   f"({_e(r['class'])})</h3>")
-        out.append(f'<p class="small">worst case of: {links}. Gear {r["gear"]}, {_fmt(r["speed_kmh"])} km/h, '
-                   f"seed {case.seed}; parameters: {_e(params)}. Replay: "
-                   f"<code>{_e(f'drivesynth verify {camp.source} --case {cid} --trace case.csv')}</code>. "
-                   + ("Replayed indices equal the stored ones." if same else
-                      "<b>Replayed indices differ from indices.csv (the code or the specs changed since the "
-                      "run).</b>" if same is False else "") + "</p>")
-        out.append(f'<p class="small">peak jerk {_fmt(r["peak_jerk"])} m/s³, first shuffle p-p '
-                   f"{_fmt(r['first_shuffle_pp'])} m/s², damping ratio {_fmt(r['damping_ratio'])}, response delay "
-                   f"{_fmt(r['response_delay'])} s, backlash crossings {_fmt(r['bl_crossings'])}, max impact "
-                   f"{_fmt(r['bl_max_impact_speed'])} rad/s, energy residual {_fmt(r['energy_residual'])}</p>")
-        out.append(_img(_trace_figure(cr, f"{cid}: {r['controller']} on {r['scenario']}"), f"traces of {cid}"))
-        cs = cr.backlash.crossings
-        if not cs:
-            bl.append(f'<tr><td><a href="#{_anchor(cid)}">{_e(cid)}</a></td><td colspan=8>no crossing</td></tr>')
-        for i, c in enumerate(cs, start=1):
-            bl.append(f'<tr><td><a href="#{_anchor(cid)}">{_e(cid)}</a></td><td class="num">{i}</td>'
-                      f"<td>{'Down → Up' if c.direction > 0 else 'Up → Down'}</td>"
-                      f'<td class="num">{c.t_leave:.4f}</td><td class="num">{c.t_contact:.4f}</td>'
-                      f'<td class="num">{c.time_in_gap:.4f}</td><td class="num">{c.impact_speed:+.3f}</td>'
-                      f'<td class="num">{c.reversal if c.reversal >= 0 else "before first"}</td>'
-                      f"<td class=\"{'fail' if c.against else ''}\">{'yes' if c.against else 'no'}</td></tr>")
+    if futures is None:
+        futures = [_Now(_worst_block(cid, reqs)) for cid, reqs in worst.items()]
+    for o, b, (cid, e) in [f.result() for f in futures]:
+        out.extend(o)
+        bl.extend(b)
+        energy[cid] = e
     bl.append("</table>")
     return "\n".join(out), "\n".join(bl), energy
+
+
+def _worst_block(cid, reqs):
+    """Re-simulate one worst case: its heading, figures and trace (out), its backlash rows (bl), its energy."""
+    from ..verify.cases import Context, expand, find_case, run_case
+
+    camp = _SHARED["camp"]
+    if "cases" not in _SHARED:
+        _SHARED["ctx"], _SHARED["cases"] = Context.of(camp), expand(camp)
+        _SHARED["by_id"] = {r["case_id"]: r for r in _SHARED["rows"]}
+    ctx, cases, by_id = _SHARED["ctx"], _SHARED["cases"], _SHARED["by_id"]
+    out, bl = [], []
+    case = find_case(cases, cid)
+    cr = run_case(case, ctx, keep=True)
+    r = cr.row
+    st = by_id.get(cid, {})
+    same = all(abs(_f(st.get(k)) - _f(r.get(k))) <= 1e-9 * max(1.0, abs(_f(r.get(k))))
+               or (math.isnan(_f(st.get(k))) and math.isnan(_f(r.get(k))))
+               for k in ("peak_jerk", "first_shuffle_pp", "damping_ratio", "energy_residual",
+                         "manoeuvre_peak_jerk", "omega_e_min")) if st else None
+    energy = cr.result.energy.as_dict()
+    links = ", ".join(f'<a href="#req-{_e(x)}">{_e(x)}</a>' for x in reqs)
+    params = ", ".join(f"{k} = {_fmt(v, 5) if not isinstance(v, list) else '[' + ', '.join(_fmt(x, 3) for x in v) + ']'}"
+                       for k, v in case.params.items()) or "nominal"
+    out.append(f'<h3 id="{_anchor(cid)}">{_e(cid)}: {_e(r["controller"])} on {_e(r["scenario"])} '
+               f"({_e(r['class'])})</h3>")
+    out.append(f'<p class="small">worst case of: {links}. Gear {r["gear"]}, {_fmt(r["speed_kmh"])} km/h, '
+               f"seed {case.seed}; parameters: {_e(params)}. Replay: "
+               f"<code>{_e(f'drivesynth verify {camp.source} --case {cid} --trace case.csv')}</code>. "
+               + ("Replayed indices equal the stored ones." if same else
+                  "<b>Replayed indices differ from indices.csv (the code or the specs changed since the "
+                  "run).</b>" if same is False else "") + "</p>")
+    if math.isnan(_f(r.get("man_t0"))):
+        out.append(f'<p class="small">peak jerk {_fmt(r["peak_jerk"])} m/s³, first shuffle p-p '
+                   f"{_fmt(r['first_shuffle_pp'])} m/s², damping ratio {_fmt(r['damping_ratio'])}, response "
+                   f"delay {_fmt(r['response_delay'])} s, backlash crossings {_fmt(r['bl_crossings'])}, max "
+                   f"impact {_fmt(r['bl_max_impact_speed'])} rad/s, energy residual "
+                   f"{_fmt(r['energy_residual'])}</p>")
+    else:                   # a shift or launch: its own figures
+        out.append(f'<p class="small">{_e(r["class"])} from {_fmt(r["man_t0"])} s to '
+                   f"{_fmt(r['man_t1'])} s ({_fmt(r['manoeuvre_time'])} s), locked at the end: "
+                   f"{'yes' if r['lockup'] == 1.0 else 'no'}; peak jerk {_fmt(r['manoeuvre_peak_jerk'])} m/s³, "
+                   f"max impact {_fmt(r['manoeuvre_impact_speed'])} rad/s, lowest engine speed "
+                   f"{_fmt(r['omega_e_min'])} rad/s, clutch energy {_fmt(r['clutch_energy'])} J, energy "
+                   f"residual {_fmt(r['energy_residual'])}</p>")
+    out.append(_img(_trace_figure(cr, f"{cid}: {r['controller']} on {r['scenario']}"), f"traces of {cid}"))
+    cs = cr.backlash.crossings
+    if not cs:
+        bl.append(f'<tr><td><a href="#{_anchor(cid)}">{_e(cid)}</a></td><td colspan=8>no crossing</td></tr>')
+    for i, c in enumerate(cs, start=1):
+        bl.append(f'<tr><td><a href="#{_anchor(cid)}">{_e(cid)}</a></td><td class="num">{i}</td>'
+                  f"<td>{'Down → Up' if c.direction > 0 else 'Up → Down'}</td>"
+                  f'<td class="num">{c.t_leave:.4f}</td><td class="num">{c.t_contact:.4f}</td>'
+                  f'<td class="num">{c.time_in_gap:.4f}</td><td class="num">{c.impact_speed:+.3f}</td>'
+                  f'<td class="num">{c.reversal if c.reversal >= 0 else "before first"}</td>'
+                  f"<td class=\"{'fail' if c.against else ''}\">{'yes' if c.against else 'no'}</td></tr>")
+    return out, bl, (cid, energy)
 
 
 def _section_hm(summary, camp, dir_: Path, compare_models: bool) -> str:
@@ -516,6 +588,10 @@ def _section_hm(summary, camp, dir_: Path, compare_models: bool) -> str:
                    "rpm.</p>")
         out.append(_img(b64, f"H_m vs H_M on {name}", "900px"))
     return "\n".join(out)
+
+
+def _hm_task(summary, dir_, compare_models):
+    return _section_hm(summary, _SHARED["camp"], dir_, compare_models)
 
 
 def _section_energy(summary, rows, energy) -> str:
@@ -564,16 +640,37 @@ def _section_energy(summary, rows, energy) -> str:
 # --------------------------------------------------------------------------
 
 
-def build_report(dir_, campaign=None, compare_models: bool = True) -> str:
-    """The HTML text of the report of the verification in ``dir_``."""
+def build_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None) -> str:
+    """The HTML text of the report of the verification in ``dir_``.
+
+    The figures (box plots, re-simulated worst cases, the H_m comparison) are drawn by ``workers``
+    processes (default: all cores; 1 draws them here); the text is the same for any number."""
     dir_ = Path(dir_)
     t0 = time.perf_counter()
     summary, rows = _load(dir_)
     camp = _campaign(summary, campaign)
-    parts = [_section_header(summary, camp), _section_requirements(summary),
-             _section_distributions(summary, rows)]
-    worst, bl, energy = _section_worst(summary, camp, rows)
-    parts += [worst, bl, _section_hm(summary, camp, dir_, compare_models), _section_energy(summary, rows, energy)]
+    _SHARED.clear()
+    _SHARED.update(rows=rows, camp=camp)
+    worst_items = list(_worst_cases(summary).items()) if camp is not None else []
+    # the first worst case here, before any fork: it loads the compiled simulator and matplotlib once, and
+    # the workers inherit them (a cold worker spends 3 s on that, seven times a worst case's replay)
+    worst_f = [_Now(_worst_block(*worst_items[0]))] if worst_items else []
+    pool = _pool(workers)
+    try:
+        submit = _submitter(pool)
+        # the longest tasks go out first (the H_m comparison, the re-simulated worst cases), the box plots
+        # after them; each section then collects its results in order
+        hm = submit(_hm_task, summary, dir_, compare_models)
+        worst_f += [submit(_worst_block, cid, reqs) for cid, reqs in worst_items[1:]]
+        parts = [_section_header(summary, camp), _section_requirements(summary),
+                 _section_distributions(summary, rows, submit)]
+        worst, bl, energy = _section_worst(summary, camp, worst_f)
+        hm_html = hm.result()
+    finally:
+        if pool is not None:
+            pool.shutdown()
+        _SHARED.clear()
+    parts += [worst, bl, hm_html, _section_energy(summary, rows, energy)]
     run = summary.get("run") or {}
     parts.append(f'<hr><p class="small">Written by drivesynth report from {_e(dir_ / "summary.json")} and '
                  f"{_e(dir_ / 'indices.csv')} (verification wall time {_fmt(run.get('wall_s'), 3)} s; report "
@@ -585,14 +682,14 @@ def build_report(dir_, campaign=None, compare_models: bool = True) -> str:
             + "\n".join(parts) + "\n</body></html>\n")
 
 
-def write_report(dir_, campaign=None, compare_models: bool = True) -> Path:
+def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None) -> Path:
     """Build the report and write ``dir_/index.html`` atomically; return its path."""
     from ..verify.run import atomic_write_text
 
     dir_ = Path(dir_)
     if not dir_.is_dir():
         raise InputError(f"{dir_}: not a folder; fix: give the --out folder of drivesynth verify")
-    text = build_report(dir_, campaign, compare_models)
+    text = build_report(dir_, campaign, compare_models, workers)
     p = dir_ / "index.html"
     atomic_write_text(p, text)
     return p

@@ -72,7 +72,7 @@ def cmd_verify(args) -> int:
         from ..report.html import write_report
 
         t0 = time.perf_counter()
-        v.files.append(write_report(v.out, campaign=v.campaign))       # DIR/index.html, atomically
+        v.files.append(write_report(v.out, campaign=v.campaign, workers=args.workers))   # DIR/index.html, atomically
         report_s = time.perf_counter() - t0
     if args.json:
         print(to_json(v.summary), end="")
