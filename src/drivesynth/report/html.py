@@ -425,6 +425,20 @@ def _trace_figure(cr, title):
     ax[3].set_ylabel("torque [N m]")
     ax[4].step(t, res["clutch"], where="post", label="clutch")
     ax[4].set_yticks([0, 1, 2], ["Open", "Slip", "Close"])
+    gear = res["gearbox"]
+    if np.any(gear != gear[0]) or np.any(res["clutch"] != res["clutch"][0]):
+        # a shift or launch: the clutch plate's speed beside the engine's, the engaged gear beside the clutch
+        ax[2].plot(t, res["omega_clutch"] * 30 / np.pi, lw=0.8, ls="--", color="C1", label="clutch plate")
+        g2 = ax[4].twinx()
+        g2.step(t, gear, where="post", color="C5", lw=1.0, label="gear engaged")
+        g2.set_ylim(-1.3, 5.3)
+        g2.set_yticks(range(-1, 6), ["R", "N", "1", "2", "3", "4", "5"], fontsize=7)
+        g2.set_ylabel("gear", fontsize=8)
+        g2.legend(loc="lower right", fontsize=7)
+    t0, t1 = _f(cr.row.get("man_t0")), _f(cr.row.get("man_t1"))
+    if math.isfinite(t0):
+        for a_ in ax:
+            a_.axvspan(t0, t1 if math.isfinite(t1) else t[-1], color="0.85", alpha=0.5, lw=0)
     ax[5].step(t, res["backlash"], where="post", color="C4", label="backlash")
     ax[5].set_yticks([0, 1, 2], ["Coupled-Down", "Free", "Coupled-Up"], fontsize=7)
     for c in cr.backlash.crossings:
@@ -433,9 +447,9 @@ def _trace_figure(cr, title):
     for a_ in ax:
         a_.grid(alpha=0.3)
         a_.legend(loc="upper right", fontsize=7)
-    ax[5].set_xlabel("time [s]  (red lines: backlash contacts after a crossing)")
+    ax[5].set_xlabel("time [s]  (red lines: backlash contacts after a crossing; grey: the shift or launch)")
     fig.suptitle(title, fontsize=10)
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.06, top=0.95, hspace=0.12)
+    fig.subplots_adjust(left=0.09, right=0.96, bottom=0.06, top=0.95, hspace=0.12)
     return _png(fig, dpi=70)
 
 
