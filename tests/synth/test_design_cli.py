@@ -178,3 +178,28 @@ def test_main_job_redesigns_a_stale_default_gain_file_and_loads_an_up_to_date_on
     finally:
         path.write_bytes(original)
         path.with_suffix(".h").write_bytes(header)
+
+
+def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings():
+    """controllers/gains/shift_3_4.json is designed from controllers/settings/shift_3_4.toml: when that file
+    no longer matches the gain file (here: the gain file's recorded settings edited), the main job designs
+    it again from it, deterministically."""
+    from drivesynth.spec import campaign_path
+    from drivesynth.synth.cli import ensure_designs, stale_reason
+
+    path = ROOT / "controllers" / "gains" / "shift_3_4.json"
+    settings = ROOT / "controllers" / "settings" / "shift_3_4.toml"
+    original = path.read_bytes()
+    assert stale_reason(path, settings=settings) is None
+    data = json.loads(original)
+    assert data["settings"]["condition"]["from_gear"] == 3 and data["settings"]["condition"]["to_gear"] == 4
+    data["settings"]["condition"]["speed_kmh"] = 55.0                       # as if the settings file changed
+    logs = []
+    try:
+        path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        assert "settings changed" in stale_reason(path, settings=settings)
+        written = ensure_designs(campaign_path(None), log=logs.append)
+        assert written == [path.resolve()] and any("shift_3_4.json" in m for m in logs), (written, logs)
+        assert path.read_bytes() == original
+    finally:
+        path.write_bytes(original)

@@ -42,7 +42,8 @@ def test_default_campaign_has_500_cases_and_every_class():
     classes = {c.scenario_class for c in cases}
     assert {"tip_in", "tip_out", "tip_out_tip_in", "launch", "upshift", "downshift", "slope_start",
             "brake"} <= classes
-    assert {c.controller for c in cases} == {"open_loop", "damper", "lqr", "mpc", "shift", "launch"}
+    assert {c.controller for c in cases} == {"open_loop", "damper", "lqr", "mpc", "shift", "launch", "shift_1_2",
+                                             "shift_3_4", "shift_4_5", "shift_3_2"}
     # every forward gear is verified with every controller on the pedal steps
     steps = {(c.gear, c.controller) for c in cases if c.scenario_class in ("tip_in", "tip_out", "tip_out_tip_in")}
     assert {(g, k) for g in range(1, 6) for k in ("open_loop", "damper", "lqr", "mpc")} <= steps

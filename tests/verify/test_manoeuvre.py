@@ -255,3 +255,10 @@ def test_default_campaign_verifies_the_shift_and_launch_plans():
     assert {s for c, s in by if c == "shift"} == {"plan_shift"}
     assert {s for c, s in by if c == "launch"} == {"plan_launch"}
     assert camp.plans["plan_launch"]["path"] == camp.gains["launch"]["_path"]
+    # a plan for every upshift and one downshift, each against its own feedforward
+    pairs = {(camp.gains[c]["settings"]["condition"]["from_gear"], camp.gains[c]["settings"]["condition"]["to_gear"])
+             for c in camp.gains if camp.gains[c].get("kind") == "shift"}
+    assert {(1, 2), (2, 3), (3, 4), (4, 5), (3, 2)} <= pairs
+    for name, plan in camp.plans.items():
+        ctrl = next(c for c in camp.gains if camp.gains[c]["_path"] == plan["path"])
+        assert {("open_loop", name), (ctrl, name)} <= by

@@ -199,11 +199,11 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-def stale_reason(path, veh=None):
-    """Why the gain file ``path`` is out of date for its default design, or None when up to date.
+def stale_reason(path, veh=None, settings=None):
+    """Why the gain file ``path`` is out of date, or None when up to date.
 
     Up to date: designed for ``veh`` (default: the default vehicle; compared by spec hash) with
-    the settings its kind's default settings file holds now.
+    the settings that ``settings`` (default: its kind's default settings file) holds now.
     """
     from drivesynth.spec import default_vehicle_path, load_vehicle
     from drivesynth.synth.gains import dumps, read_gain_file
@@ -216,7 +216,7 @@ def stale_reason(path, veh=None):
     if data.get("vehicle", {}).get("spec_hash") != veh.spec_hash:
         return f"designed for another vehicle spec (hash {str(data.get('vehicle', {}).get('spec_hash'))[:12]})"
     _, load_settings, _ = _kind_functions(kind)
-    now = load_settings(None).model_dump(mode="json")
+    now = load_settings(settings).model_dump(mode="json")
     if dumps({"s": now}) != dumps({"s": data.get("settings")}):
         return "its design settings changed"
     return None
@@ -225,26 +225,50 @@ def stale_reason(path, veh=None):
 def ensure_designs(campaign_file, log=print):
     """Redesign every default gain file that a campaign uses and that is out of date (the main job).
 
-    Only files named controllers/gains/<kind>_default.json are redesigned (with the default vehicle
-    and settings); any other gain file is the user's and is checked, not rewritten, by the campaign.
-    Returns the list of files written.
+    Redesigned (with the default vehicle): controllers/gains/<kind>_default.json from its kind's
+    default settings, and any controllers/gains/NAME.json that has a controllers/settings/NAME.toml
+    beside it (e.g. shift_3_4.json from shift_3_4.toml). Any other gain file is the user's and is
+    checked, not rewritten, by the campaign. The campaign's controllers and its ``plan =`` scenarios
+    are looked at. Returns the list of files written.
     """
     import tomllib
 
     with open(campaign_file, "rb") as fh:
-        ctrls = tomllib.load(fh).get("controllers", {})
-    written = []
-    for name, spec in ctrls.items():
+        doc = tomllib.load(fh)
+    refs = [(f"controller {n}", s) for n, s in doc.get("controllers", {}).items()]
+    refs += [(f"scenario {n}", s.get("plan")) for n, s in doc.get("scenarios", {}).items() if isinstance(s, dict)]
+    written, done = [], set()
+    for what, spec in refs:
         if not (isinstance(spec, str) and spec.endswith(".json")):
             continue
-        p = Path(spec) if Path(spec).is_absolute() else _root() / spec
-        kind = next((k for k in KINDS if p.resolve() == default_out(k).resolve()), None)
-        if kind is None:
+        p = (Path(spec) if Path(spec).is_absolute() else _root() / spec).resolve()
+        if p in done:
             continue
-        why = "missing" if not p.exists() else stale_reason(p)
+        done.add(p)
+        kind = next((k for k in KINDS if p == default_out(k).resolve()), None)
+        settings = None
+        if kind is None:
+            st = _root() / "controllers" / "settings" / f"{p.stem}.toml"
+            if p.parent != (_root() / "controllers" / "gains").resolve() or not st.exists() or not p.exists():
+                continue
+            kind = read_gain_file_kind(p)
+            if kind not in KINDS:
+                continue
+            settings = st
+        why = "missing" if not p.exists() else stale_reason(p, settings=settings)
         if why is None:
             continue
-        log(f"  controller {name}: {p.name} is {why}; designing it again ({kind})")
-        _, _, paths = run_design(kind)
+        log(f"  {what}: {p.name} is {why}; designing it again ({kind})")
+        _, _, paths = run_design(kind, settings=settings, out=None if settings is None else p)
         written.extend(paths)
     return written
+
+
+def read_gain_file_kind(path):
+    """The ``kind`` of a gain file (None if it is not a design's)."""
+    from drivesynth.synth.gains import read_gain_file
+
+    try:
+        return read_gain_file(path).get("kind")
+    except Exception:  # noqa: BLE001 - an unreadable file is the campaign's to report, with its one line
+        return None
