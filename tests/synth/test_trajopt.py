@@ -435,3 +435,23 @@ def test_slip_integral_holds_while_the_command_saturates(launch):
     u = ctrl.output(t, [w_ref - 500.0, 1.0], [0.0])        # a huge error: clipped at the full-load curve
     ctrl.update(u)
     assert ctrl._i_err == pytest.approx(0.5 * ctrl.dt)      # held
+
+
+def test_hill_start_is_planned_and_its_initial_guess_stays_finite(veh):
+    """A launch on an uphill slope rolls back before the clutch bites and slips for long: the initial-guess
+    rollout used one RK4 step per interval there (60 ms on the 9 Hz plate mode) and filled the guess with NaN,
+    which IPOPT reported as limits that cannot be met. Now 6 % is planned and locks up on H_m; 8 % gets a
+    finite guess (IPOPT still finds no plan within the limits there: a one-line error, not a NaN)."""
+    s6 = T.settings_with(T.load_launch_settings(), {"condition.slope": 6.0, "condition.T_e_after": 70.0})
+    opt = T.LaunchOptimizer(veh, s6)
+    sol = opt.solve(warm=False)
+    assert sol.stats[0]["success"]
+    data = json.loads(gains.dumps(T._content(opt, sol, "launch")))
+    assert data["condition"]["T_slope_N_m"] > 0
+    res = simulate(_design_vehicle(veh, data), T.scenario_from_gains(data), model="Hm")
+    assert res.ok and res["clutch"][-1] == L.CLUTCH_CLOSE and res["omega_vehicle"][-1] > 1.0
+    s8 = T.settings_with(T.load_launch_settings(), {"condition.slope": 8.0, "condition.T_e_after": 80.0})
+    opt8 = T.LaunchOptimizer(veh, s8)
+    x0, t_slope = opt8.initial_state(s8.condition)
+    _, X, _ = opt8.guess(s8.condition, x0, t_slope)
+    assert all(np.all(np.isfinite(x)) for x in X)

@@ -235,3 +235,10 @@ def test_per_event_and_parameter_columns_are_valid_indices():
     assert is_index_column("param.body.M_v")
     assert not is_index_column("e2.nope")
     assert not is_index_column("e0.vdv")
+
+
+@pytest.mark.parametrize("path", sorted((repo_root() / "verification" / "campaigns").glob("*.toml")),
+                         ids=lambda p: p.stem)
+def test_every_shipped_campaign_loads(path):
+    cases = expand(load_campaign(path))
+    assert cases and len({c.case_id for c in cases}) == len(cases)

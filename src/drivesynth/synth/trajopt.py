@@ -356,6 +356,10 @@ def hm_numbers(veh, rm=None) -> HmNumbers:
 # Phases and the flow of H_m in each discrete state
 # =====================================================================================
 
+#: Longest RK4 step of the initial-guess rollout [s]: |h lambda| = 2.3 on the 9 Hz plate mode of 1st gear
+#: while slipping, inside RK4's 2.8 (the shipped plans' intervals are all shorter: one step each).
+GUESS_H_MAX = 0.04
+
 MODES = ("close", "neutral", "open", "slip")   # gear+Close, neutral+Close, neutral+Open, gear+Slip
 
 
@@ -992,6 +996,13 @@ class _Optimizer:
                         break
             dur = min(max(dur, lim.phase_min_s, ph.min_s), lim.phase_max_s)
             h = dur / N
+            # RK4 substeps of at most GUESS_H_MAX: one step over a long phase's interval (a hill start rolls
+            # back first and slips for 1.8 s: 60 ms intervals) is unstable on the 9 Hz plate mode of 1st gear
+            # and filled the guess with NaN
+            m = max(1, math.ceil(h / GUESS_H_MAX - 1e-9))
+            if (i, m) not in rk:
+                rk[(i, m)] = _rk4_function(pb.flows[i], nx, nu, m)
+            Fm = rk[(i, m)]
             xs = [x.copy()]
             us = []
             for j in range(N):
@@ -999,7 +1010,7 @@ class _Optimizer:
                 if ph.mode == "open" and self.has_clutch:
                     u[1] = 0.0
                 us.append(u)
-                xs.append(np.asarray(F(xs[-1], u, t_slope, h)[0]).ravel())
+                xs.append(np.asarray(Fm(xs[-1], u, t_slope, h)[0]).ravel())
             X.append(np.array(xs).T)
             U.append(np.array(us).T)
             T.append(dur)
