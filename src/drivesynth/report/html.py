@@ -314,29 +314,39 @@ def _controller_matrix(summary) -> str:
     return "\n".join(out)
 
 
+def _ctrl_color(c, ctrls):
+    """The controller's colour: fixed for the four anti-shuffle ones, else one of the tab10 colours they
+    leave free (in the order of ``ctrls``)."""
+    if c in CTRL_COLORS:
+        return CTRL_COLORS[c]
+    free = [f"C{i}" for i in (1, 4, 5, 6, 8, 9, 7)]
+    others = [x for x in ctrls if x not in CTRL_COLORS]
+    return free[others.index(c) % len(free)] if c in others else "C7"
+
+
 def _boxplot_index(rows, key, classes, ctrls, req_lines):
+    """Box plots of ``key`` per scenario class, one box per controller that has values in that class (the
+    classes without any value for it, e.g. the pedal steps for a shift index, are left out)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(12, 2.7))
-    n = len(ctrls)
-    w = 0.8 / max(n, 1)
-    handles = []
-    for j, c in enumerate(ctrls):
-        data, pos = [], []
-        for i, cl in enumerate(classes):
-            v = np.array([_f(r.get(key)) for r in rows if r["class"] == cl and r["controller"] == c])
-            v = v[np.isfinite(v)]
-            if v.size:
-                data.append(v)
-                pos.append(i - 0.4 + w * (j + 0.5))
-        if not data:
-            continue
-        col = CTRL_COLORS.get(c, f"C{j + 4}")
-        bp = ax.boxplot(data, positions=pos, widths=w * 0.85, patch_artist=True, manage_ticks=False,
-                        flierprops=dict(markersize=3, markeredgecolor=col))
-        for b in bp["boxes"]:
-            b.set_facecolor(col)
-            b.set_alpha(0.55)
-        handles.append((bp["boxes"][0], c))
+    vals = {}
+    for r in rows:
+        v = _f(r.get(key))
+        if math.isfinite(v):
+            vals.setdefault((r["class"], r["controller"]), []).append(v)
+    classes = [cl for cl in classes if any((cl, c) in vals for c in ctrls)]
+    handles = {}
+    for i, cl in enumerate(classes):
+        here = [c for c in ctrls if (cl, c) in vals]
+        w = 0.8 / len(here)
+        for j, c in enumerate(here):
+            col = _ctrl_color(c, ctrls)
+            bp = ax.boxplot([np.asarray(vals[(cl, c)])], positions=[i - 0.4 + w * (j + 0.5)], widths=w * 0.85,
+                            patch_artist=True, manage_ticks=False, flierprops=dict(markersize=3, markeredgecolor=col))
+            for b in bp["boxes"]:
+                b.set_facecolor(col)
+                b.set_alpha(0.55)
+            handles.setdefault(c, bp["boxes"][0])
     for val, lab in req_lines:
         ax.axhline(val, color="r", ls="--", lw=0.9)
         ax.text(len(classes) - 0.5, val, f" {lab}", color="r", fontsize=7, va="bottom", ha="right")
@@ -347,8 +357,8 @@ def _boxplot_index(rows, key, classes, ctrls, req_lines):
     ax.set_ylabel(key, fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     if handles:
-        ax.legend([h for h, _ in handles], [c for _, c in handles], fontsize=7, loc="upper left",
-                  bbox_to_anchor=(1.0, 1.0))
+        order = [c for c in ctrls if c in handles]
+        ax.legend([handles[c] for c in order], order, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.subplots_adjust(left=0.07, right=0.91, bottom=0.12, top=0.96)
     return _png(fig, dpi=70)
 
@@ -364,7 +374,9 @@ def _section_distributions(summary, rows, submit=_submitter(None)) -> str:
                                                      f"{_fmt(r['threshold'])}"))
     out = ['<h2 id="dist">3. Distribution of every index per scenario class</h2>',
            '<p class="explain">Box plots over all cases of each scenario class (x axis), one box per controller '
-           "side by side (grey: open loop, no controller; blue: speed-difference damper; green: LQR; red: MPC). "
+           "side by side (grey: open loop, no controller; blue: speed-difference damper; green: LQR; red: MPC; "
+           "other colours: the shift and launch plans, each on its own scenario). A class appears only where "
+           "the index has values (the shift and launch indices on the shifts and launches). "
            "The box spans the middle half of the cases, the line is the median, whiskers and dots show the "
            "spread and outliers. Dashed red lines are requirement limits on that index (a limit may apply "
            "only to some classes or controllers, see the table above). Indices with the same value in every "
@@ -624,7 +636,7 @@ def _section_energy(summary, rows, energy) -> str:
             v = np.abs(v[np.isfinite(v)])
             if v.size:
                 x = i - 0.3 + 0.6 * (j + 0.5) / len(ctrls) + np.linspace(-0.03, 0.03, v.size)
-                ax.scatter(x, np.maximum(v, 1e-16), s=12, color=CTRL_COLORS.get(c, f"C{j + 4}"),
+                ax.scatter(x, np.maximum(v, 1e-16), s=12, color=_ctrl_color(c, ctrls),
                            label=c if i == 0 or c not in ax.get_legend_handles_labels()[1] else None)
     ax.set_yscale("log")
     ax.axhline(1e-6, color="r", ls="--", lw=0.9)
