@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,7 +94,7 @@ def test_launch_clutch_energy_is_about_the_kinetic_energy_given_to_the_car(veh):
 
 
 def test_a_clutch_that_never_locks_fails_lockup(veh, tmp_path):
-    """Half the launch pressure: the clutch slips to the end of the run; lockup 0, time NaN."""
+    """15 % of the launch pressure: the clutch slips to the end of the run; lockup 0, time NaN."""
     data = _plan("launch_default")
     d = T.scenario_dict(data)
     d["inputs"]["P_clutch"]["value"] = [0.15 * v for v in d["inputs"]["P_clutch"]["value"]]
@@ -114,12 +115,11 @@ def test_pedal_steps_are_not_manoeuvres(veh):
     res = simulate(veh, scen)
     m = manoeuvre_indices(res, scen)
     assert set(m) == set(MANOEUVRE_KEYS) and all(math.isnan(v) for v in m.values())
-    # a driver's 1 -> 2 shift starts when the driver lifts (T_e leaves its value) before the clutch opens
+    # a driver's 1 -> 2 shift (specs/scenarios/shift_1_2.toml) starts when the driver lifts: T_e ramps down
+    # from 1.0 s, the first 10 ms sample off its value is 1.01 s (the clutch opens from 1.0 s too, the lever
+    # moves at 1.15 s)
     sh = load_scenario(scenario_path("shift_1_2"))
-    u = sh.sample_inputs(sh.n_samples)
-    first = min(np.flatnonzero(u[k] != u[k][0])[0] for k in ("T_e", "P_clutch", "gear")
-                if np.any(u[k] != u[k][0]))
-    assert is_manoeuvre(sh) and manoeuvre_start(sh) == pytest.approx(first * sh.dt)
+    assert is_manoeuvre(sh) and manoeuvre_start(sh) == pytest.approx(1.01, abs=1e-12)
 
 
 def test_a_launch_planned_at_the_kerb_mass_stalls_toward_the_floor_when_laden(veh):
@@ -181,6 +181,20 @@ def _plan_campaign(tmp_path, text=PLAN, gain=None):
     return write(tmp_path, text.replace("SHIFT", str(g)), "plans.toml")
 
 
+def test_a_malformed_plan_file_is_one_line_and_the_same_file_spelled_twice_is_one_plan(tmp_path, capsys):
+    data = _plan("shift_default")
+    del data["schedule"]
+    p = _plan_campaign(tmp_path, gain=data)
+    with pytest.raises(SpecError, match=r"scenarios\.plan_shift\.plan: gain file .* has no usable plan .*fix: "
+                                        r"re-run drivesynth design shift"):
+        load_campaign(p)
+    # the controller names the file as given, the plan scenario through another spelling of the same path
+    (tmp_path / "sub").mkdir()
+    text = PLAN.replace('plan = "SHIFT"', 'plan = "SUB/../shift.json"').replace("SUB", str(tmp_path / "sub"))
+    camp = load_campaign(_plan_campaign(tmp_path, text.replace("SHIFT", str(tmp_path / "shift.json"))))
+    assert sorted(c.controller for c in expand(camp)) == ["open_loop", "open_loop", "shift", "shift"]
+
+
 def test_plan_scenario_is_the_gain_files_schedule(tmp_path):
     camp = load_campaign(_plan_campaign(tmp_path))
     scen = camp.scenario_specs["plan_shift"]
@@ -199,7 +213,7 @@ BAD_PLANS = [
      "scenario tip_in"),
     ('scenarios = ["plan_shift"]\n', 'scenarios = ["plan_shift"]\nspeeds_kmh = [40.0]\n', "sweep[0].speeds_kmh: moves scenario plan_shift off its plan's "
      "condition"),
-    ('plan = "SHIFT"', 'plan = "SHIFT"\nfile = "tip_in_2nd"', "scenarios.plan_shift.file: needs exactly one of file, "
+    ('plan = "SHIFT"', 'plan = "SHIFT"\nfile = "tip_in_2nd"', "scenarios.plan_shift.plan: needs exactly one of file, "
      "spec and plan"),
     ('plan = "SHIFT"', f'plan = "{GAINS / "lqr_default.json"}"', "scenarios.plan_shift.plan: is a lqr gain file, "
      "not a plan"),
@@ -254,11 +268,11 @@ def test_default_campaign_verifies_the_shift_and_launch_plans():
     # each plan runs on its own gain file's scenario only
     assert {s for c, s in by if c == "shift"} == {"plan_shift"}
     assert {s for c, s in by if c == "launch"} == {"plan_launch"}
-    assert camp.plans["plan_launch"]["path"] == camp.gains["launch"]["_path"]
+    assert camp.plans["plan_launch"]["path"] == str(Path(camp.gains["launch"]["_path"]).resolve())
     # a plan for every upshift and one downshift, each against its own feedforward
     pairs = {(camp.gains[c]["settings"]["condition"]["from_gear"], camp.gains[c]["settings"]["condition"]["to_gear"])
              for c in camp.gains if camp.gains[c].get("kind") == "shift"}
     assert {(1, 2), (2, 3), (3, 4), (4, 5), (3, 2)} <= pairs
     for name, plan in camp.plans.items():
-        ctrl = next(c for c in camp.gains if camp.gains[c]["_path"] == plan["path"])
+        ctrl = next(c for c in camp.gains if str(Path(camp.gains[c]["_path"]).resolve()) == plan["path"])
         assert {("open_loop", name), (ctrl, name)} <= by

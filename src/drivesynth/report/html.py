@@ -84,14 +84,16 @@ def _png(fig, dpi=80) -> str:
 _SHARED: dict = {}
 
 
-def _pool(workers):
-    """A fork-based process pool for the figures, or None (one worker, or no fork on this platform)."""
+def _pool(workers, n_tasks):
+    """A fork-based process pool for the figures, or None: one worker, one task, or no safe fork (not
+    available, or other threads alive in this process: the sweep's own rule). The workers inherit _SHARED."""
     import multiprocessing as mp
-    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    n = (os.cpu_count() or 1) if workers is None else int(workers)
-    if n <= 1 or "fork" not in mp.get_all_start_methods():
+    from ..verify.sweep import _start_method, default_workers
+
+    n = min(default_workers() if workers is None else int(workers), n_tasks)
+    if n <= 1 or _start_method() != "fork":
         return None
     _plt()          # imported once here: the forked workers inherit it
     return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
@@ -319,7 +321,8 @@ def _ctrl_color(c, ctrls):
     leave free (in the order of ``ctrls``)."""
     if c in CTRL_COLORS:
         return CTRL_COLORS[c]
-    free = [f"C{i}" for i in (1, 4, 5, 6, 8, 9, 7)]
+    free = [f"C{i}" for i in (1, 4, 5, 6, 8, 9)] + ["#17becf", "#bcbd22", "#8c564b", "#e377c2", "#393b79",
+                                                     "#637939", "#8c6d31", "#843c39", "#7b4173"]
     others = [x for x in ctrls if x not in CTRL_COLORS]
     return free[others.index(c) % len(free)] if c in others else "C7"
 
@@ -400,7 +403,7 @@ def _dist_block(key, classes, ctrls, req_lines) -> str | None:
     """The heading, explanation and box plot of one index (None: the same value in every case)."""
     from ..verify.cli import INDEX_UNITS
 
-    rows = _SHARED["rows"]
+    rows = _SHARED["rows"]          # set by build_report (and inherited by the pool's workers)
     v = np.array([_f(r.get(key)) for r in rows])
     fin = v[np.isfinite(v)]
     if fin.size == 0 or np.all(fin == fin[0]):
@@ -678,11 +681,12 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     _SHARED.clear()
     _SHARED.update(rows=rows, camp=camp)
     worst_items = list(_worst_cases(summary).items()) if camp is not None else []
-    # the first worst case here, before any fork: it loads the compiled simulator and matplotlib once, and
-    # the workers inherit them (a cold worker spends 3 s on that, seven times a worst case's replay)
-    worst_f = [_Now(_worst_block(*worst_items[0]))] if worst_items else []
-    pool = _pool(workers)
+    pool = None
     try:
+        # the first worst case here, before any fork: it loads the compiled simulator and matplotlib once, and
+        # the workers inherit them (a cold worker spends 3 s on that, seven times a worst case's replay)
+        worst_f = [_Now(_worst_block(*worst_items[0]))] if worst_items else []
+        pool = _pool(workers, n_tasks=len(worst_items) + 40)
         submit = _submitter(pool)
         # the longest tasks go out first (the H_m comparison, the re-simulated worst cases), the box plots
         # after them; each section then collects its results in order
@@ -694,7 +698,7 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
         hm_html = hm.result()
     finally:
         if pool is not None:
-            pool.shutdown()
+            pool.shutdown(cancel_futures=True)
         _SHARED.clear()
     parts += [worst, bl, hm_html, _section_energy(summary, rows, energy)]
     run = summary.get("run") or {}

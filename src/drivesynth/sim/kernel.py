@@ -35,6 +35,16 @@ RK_B = np.ascontiguousarray(_RK.B, dtype=np.float64)
 RK_E = np.ascontiguousarray(_RK.E, dtype=np.float64)
 RK_P = np.ascontiguousarray(_RK.P, dtype=np.float64)
 
+def _dense_reach(P):
+    """max over θ in [0, 1] of |Q_j(θ)| = |Σ_k P[j, k] θ^(k+1)| per stage j (the dense-output weights),
+    on a fine grid with 1 % to spare."""
+    th = np.linspace(0.0, 1.0, 20001)
+    Q = np.stack([th ** (k + 1) for k in range(P.shape[1])], axis=0)      # (4, n)
+    return np.ascontiguousarray(np.abs(P @ Q).max(axis=1) * 1.01)
+
+
+DENSE_REACH = _dense_reach(RK_P)
+
 T_TOL = 1e-10            # event location tolerance in time [s]
 MAX_EV_SAMPLE = 200      # events per sample before chatter is declared
 MAX_STEPS_SAMPLE = 20000
@@ -258,15 +268,13 @@ def integrate_interval(t0, t1, x, u, mode, mem, P, atol, rtol, work, cnt, ev,
                     search = True
                     break
             elif r0 < 0.0 and guard_rate(i, mode, mem, K[6]) > 0.0:
-                # the guard turned around inside the step: it can have dipped below zero only if it
-                # was within reach of it; the reach is bounded by the step times the fastest
-                # descent among the seven stage rates, with a factor of 2 for what they miss
-                fall = -r0
-                for s in range(1, 6):
-                    rs = -guard_rate(i, mode, mem, K[s])
-                    if rs > fall:
-                        fall = rs
-                if min(g0[i], gend[i]) <= 2.0 * h * fall:
+                # the guard turned around inside the step. It is linear in the state, so along the dense
+                # output g(θ) = g0 + h Σ_j r_j Q_j(θ) (r_j its rate at stage j): it cannot reach zero
+                # unless g0 <= h Σ_j |r_j| max|Q_j| (DENSE_REACH), and then the dense output is searched
+                reach = 0.0
+                for s in range(7):
+                    reach += DENSE_REACH[s] * abs(guard_rate(i, mode, mem, K[s]))
+                if g0[i] <= h * reach:
                     search = True
                     break
         slot = -1

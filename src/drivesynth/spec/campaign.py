@@ -244,7 +244,7 @@ class ScenarioEntry(SpecModel):
             raise problem("needs exactly one of file, spec and plan",
                           'give file = "tip_in_2nd" (a scenario file), a [scenarios.NAME.spec] table or '
                           'plan = "controllers/gains/shift_default.json" (a shift / launch plan), only one',
-                          got=_Raw(" and ".join(given) if given else "none"), key="file")
+                          got=_Raw(" and ".join(given) if given else "none"), key=given[-1] if given else "file")
         return self
 
 
@@ -539,15 +539,22 @@ class Campaign(SpecDocument):
             elif entry.plan is not None:
                 g = _load_gain_file(entry.plan, base, root, file, f"{key}.plan", veh)
                 if g.get("kind") not in PLAN_KINDS:
-                    raise spec_error(file, f"{key}.plan", f"is a {g.get('kind')} gain file, not a plan", entry.plan,
+                    what = g.get("kind") or "plain state-space"
+                    raise spec_error(file, f"{key}.plan", f"is a {what} gain file, not a plan", entry.plan,
                                      "give a shift or launch gain file (drivesynth design shift | launch)")
                 # the replay scenario is the plan's own schedule (the synthesis layer owns its format)
                 from ..synth.trajopt import scenario_dict
 
-                scen = Scenario.from_dict(scenario_dict(g, name=f"plan_{g['name']}"),
-                                          source=f"{file}: {key}.plan ({g['_path']})")
-                self._plans[name] = {"path": g["_path"], "kind": g["kind"], "name": g["name"],
-                                     "t_start": float(g["plan"]["t_start"])}
+                try:
+                    sd = scenario_dict(g, name=f"plan_{g['name']}")
+                    t_start = float(g["plan"]["t_start"])
+                except (KeyError, TypeError, ValueError, IndexError) as exc:
+                    raise spec_error(file, f"{key}.plan", f"gain file {g['_path']} has no usable plan "
+                                     f"({type(exc).__name__}: {exc})", entry.plan,
+                                     f"re-run drivesynth design {g['kind']}") from None
+                scen = Scenario.from_dict(sd, source=f"{file}: {key}.plan ({g['_path']})")
+                self._plans[name] = {"path": str(Path(g["_path"]).resolve()), "kind": g["kind"],
+                                     "name": g["name"], "t_start": t_start}
             else:
                 scen = Scenario.from_dict(entry.spec, source=f"{file}: {key}.spec")
             if entry.events is not None:
@@ -601,7 +608,7 @@ class Campaign(SpecDocument):
             if g is None or g.get("kind") not in PLAN_KINDS:
                 continue
             for name in sw.scenarios:
-                if self._plans.get(name, {}).get("path") != g["_path"]:
+                if self._plans.get(name, {}).get("path") != str(Path(g["_path"]).resolve()):
                     raise spec_error(file, f"{pre}.controllers[{j}]",
                                      f"is the {g['kind']} plan {Path(g['_path']).name}, which plays its own schedule "
                                      f"and cannot run scenario {name}", c,
