@@ -203,3 +203,15 @@ def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings():
         assert path.read_bytes() == original
     finally:
         path.write_bytes(original)
+
+
+def test_settings_kind_names_the_design_a_settings_file_is_for():
+    """A missing controllers/gains/NAME.json is designed from controllers/settings/NAME.toml: the kind comes
+    from which settings model accepts the file."""
+    from drivesynth.synth.cli import settings_kind
+
+    st = ROOT / "controllers" / "settings"
+    assert settings_kind(st / "shift_3_4.toml") == "shift"
+    assert settings_kind(st / "launch_slope_6.toml") == "launch"
+    assert settings_kind(st / "lqr.toml") == "lqr"
+    assert settings_kind(ROOT / "specs" / "vehicles" / "default.toml") is None

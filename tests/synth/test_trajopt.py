@@ -268,8 +268,8 @@ def test_clutch_shift_replay_on_Hm_and_HM(veh, shift_clutch):
 
 def _design_vehicle(veh, data):
     """The car the plan was designed on ([design] M_v: the spec vehicle at another mass)."""
-    m = data["settings"]["design"].get("M_v")
-    return veh if m is None else veh.model_copy_with({"body.M_v": m}, label="design.M_v", key_prefix="")
+    return T.design_vehicle(veh, T.settings_with(T.load_launch_settings(), {"design.M_v": data["settings"]["design"]
+                                                                                .get("M_v")}))
 
 
 def test_launch_replay_on_Hm_and_HM(veh, launch):

@@ -34,11 +34,11 @@ def _one_line_exit2(capsys, argv, *needles):
 # --------------------------------------------------------------------------
 
 
-def test_default_campaign_has_500_cases_and_every_class():
+def test_default_campaign_has_1280_cases_and_every_class():
     camp = load_campaign(campaign_path(None))
     cases = expand(camp)
     assert camp.name == "default"
-    assert len(cases) >= 500
+    assert len(cases) == 1280, "the count is in the campaign's header, the README and docs/verification.md"
     classes = {c.scenario_class for c in cases}
     assert {"tip_in", "tip_out", "tip_out_tip_in", "launch", "upshift", "downshift", "slope_start",
             "brake"} <= classes

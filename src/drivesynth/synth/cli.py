@@ -249,9 +249,9 @@ def ensure_designs(campaign_file, log=print):
         settings = None
         if kind is None:
             st = _root() / "controllers" / "settings" / f"{p.stem}.toml"
-            if p.parent != (_root() / "controllers" / "gains").resolve() or not st.exists() or not p.exists():
+            if p.parent != (_root() / "controllers" / "gains").resolve() or not st.exists():
                 continue
-            kind = read_gain_file_kind(p)
+            kind = read_gain_file_kind(p) if p.exists() else settings_kind(st)
             if kind not in KINDS:
                 continue
             settings = st
@@ -262,6 +262,17 @@ def ensure_designs(campaign_file, log=print):
         _, _, paths = run_design(kind, settings=settings, out=None if settings is None else p)
         written.extend(paths)
     return written
+
+
+def settings_kind(path):
+    """The design kind whose settings model accepts the settings file ``path`` (None if none does)."""
+    for kind in KINDS:
+        try:
+            _kind_functions(kind)[1](path)
+        except Exception:  # noqa: BLE001 - not this kind's settings
+            continue
+        return kind
+    return None
 
 
 def read_gain_file_kind(path):

@@ -337,6 +337,14 @@ class HmNumbers:
         return float(np.interp(w, self.fl_w, self.fl_T))
 
 
+def design_vehicle(veh, settings):
+    """The car a plan is designed on: ``veh``, at ``[design] M_v`` when that is set."""
+    m = settings.design.M_v
+    if m is None or float(m) == float(veh.body.M_v):
+        return veh
+    return veh.model_copy_with({"body.M_v": float(m)}, label=f"{settings.source}: design.M_v", key_prefix="")
+
+
 def hm_numbers(veh, rm=None) -> HmNumbers:
     from ..models.reduced import reduce
 
@@ -890,13 +898,9 @@ class _Optimizer:
     def __init__(self, veh, settings, rm=None):
         self.veh = veh                      # the spec vehicle (its hash goes into the gain file)
         self.settings = settings
-        m = settings.design.M_v
-        if m is not None and float(m) != float(veh.body.M_v):
-            # the plan's design point: the same car at another mass (H_m is reduced for it)
-            dv = veh.model_copy_with({"body.M_v": float(m)}, label=f"{settings.source}: design.M_v", key_prefix="")
-            self.hm = hm_numbers(dv)
-        else:
-            self.hm = hm_numbers(veh, rm)
+        dv = design_vehicle(veh, settings)
+        # at another design mass H_m is reduced for that car (a given rm, reduced for veh, does not apply)
+        self.hm = hm_numbers(dv, rm if dv is veh else None)
         self.dt = float(settings.design.dt)
         self.phases, self.has_clutch = self._phases()
         self.idx, self.nx, self.nu = _layout(self.has_clutch)
