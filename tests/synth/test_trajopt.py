@@ -287,17 +287,27 @@ def test_launch_replay_on_Hm_and_HM(veh, launch):
     _check_bounds(veh, data, res, scen)
     _check_jerk(data, res)
     assert res["clutch"][-1] == L.CLUTCH_CLOSE and res["omega_vehicle"][-1] > 1.0
-    hm_ = simulate(veh, scen, controller=T.controller_from_gains(data))       # H_M
-    assert hm_.ok and hm_["clutch"][-1] == L.CLUTCH_CLOSE
-    # no stall on H_M either, within the ZOH tolerance of the H_m replay: the integral on the engine-speed
-    # error in Slip takes up H_M's other friction and clutch (without it: 0.65 rad/s under the bound)
     w_min = data["limits"]["omega_e_min"]
-    dip = lambda r: w_min - r["omega_e"][r.t >= t0].min()
-    assert dip(hm_) < OMEGA_TOL
-    no_i = json.loads(json.dumps(data))
-    no_i["tracking"]["K_speed_slip_i"] = 0.0
-    hm0 = simulate(veh, scen, controller=T.controller_from_gains(no_i))
-    assert dip(hm0) > dip(hm_) + 0.3
+    dip = lambda r: w_min - r["omega_e"][r.t >= t0].min()  # noqa: E731
+
+    def on_HM(**tracking):
+        d = json.loads(json.dumps(data))
+        d["tracking"].update(tracking)
+        r = simulate(veh, scen, controller=T.controller_from_gains(d))
+        assert r.ok and r["clutch"][-1] == L.CLUTCH_CLOSE
+        return r
+
+    # no stall on H_M either, within the ZOH tolerance of the H_m replay: without the clutch adaptation, the
+    # integral on the engine-speed error in Slip takes up H_M's other friction and clutch (without it too:
+    # 0.65 rad/s under the bound)
+    assert data["tracking"]["clutch_adapt_tau"] > 0
+    hm_i = on_HM(clutch_adapt_tau=0.0)
+    assert dip(hm_i) < OMEGA_TOL
+    assert dip(on_HM(clutch_adapt_tau=0.0, K_speed_slip_i=0.0)) > dip(hm_i) + 0.3
+    # the shipped law adapts the pressure to the clutch's friction: it follows H_M's slip-speed-dependent
+    # mu_d (the estimate runs 0.97-1.05 at the design point), which costs 0.6 rad/s there and holds the
+    # corners of the tolerance box (tests/verify/test_manoeuvre.py)
+    assert dip(on_HM()) < 1.0
 
 
 # ---------------------------------------------------------------------------

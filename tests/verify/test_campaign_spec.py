@@ -34,16 +34,16 @@ def _one_line_exit2(capsys, argv, *needles):
 # --------------------------------------------------------------------------
 
 
-def test_default_campaign_has_1280_cases_and_every_class():
+def test_default_campaign_has_1416_cases_and_every_class():
     camp = load_campaign(campaign_path(None))
     cases = expand(camp)
     assert camp.name == "default"
-    assert len(cases) == 1280, "the count is in the campaign's header, the README and docs/verification.md"
+    assert len(cases) == 1416, "the count is in the campaign's header, the README and docs/verification.md"
     classes = {c.scenario_class for c in cases}
     assert {"tip_in", "tip_out", "tip_out_tip_in", "launch", "upshift", "downshift", "slope_start",
             "brake"} <= classes
     assert {c.controller for c in cases} == {"open_loop", "damper", "lqr", "mpc", "shift", "launch", "shift_1_2",
-                                             "shift_3_4", "shift_4_5", "shift_3_2"}
+                                             "shift_3_4", "shift_4_5", "shift_3_2", "launch_slope_6"}
     # every forward gear is verified with every controller on the pedal steps
     steps = {(c.gear, c.controller) for c in cases if c.scenario_class in ("tip_in", "tip_out", "tip_out_tip_in")}
     assert {(g, k) for g in range(1, 6) for k in ("open_loop", "damper", "lqr", "mpc")} <= steps

@@ -276,3 +276,37 @@ def test_default_campaign_verifies_the_shift_and_launch_plans():
     for name, plan in camp.plans.items():
         ctrl = next(c for c in camp.gains if str(Path(camp.gains[c]["_path"]).resolve()) == plan["path"])
         assert {("open_loop", name), (ctrl, name)} <= by
+
+
+@pytest.mark.parametrize("gain", ["launch_default", "launch_slope_6"])
+def test_clutch_adaptation_holds_the_launch_at_the_laden_grabby_clutch_corner(veh, gain):
+    """A 1450 kg car with 10 % more clutch friction than planned and a cold engine: the plan's pressure alone
+    pulls the engine under the floor; the clutch-friction estimate (with the engine's friction map at the
+    measured temperature) eases the clutch and keeps it above."""
+    from drivesynth.spec.scenario import Scenario
+
+    data = _plan(gain)
+    v = veh.model_copy_with({"body.M_v": 1450.0, "clutch.mu_d": [1.1 * m for m in veh.clutch.mu_d]},
+                            label="corner", key_prefix="")
+    sd = T.scenario_dict(data)
+    sd["inputs"]["t_engine"] = 20.0
+    scen = Scenario.from_dict(sd, source="corner")
+
+    def run(tau):
+        d = json.loads(json.dumps(data))
+        d["tracking"]["clutch_adapt_tau"] = tau
+        ctrl = T.controller_from_gains(d)
+        res = simulate(v, scen, controller=ctrl)
+        return manoeuvre_indices(res, scen, data["plan"]["t_start"]), ctrl, res
+
+    m_off, _, _ = run(0.0)
+    m_on, ctrl, res = run(data["tracking"]["clutch_adapt_tau"])
+    assert m_off["omega_e_min"] < FLOOR
+    assert m_on["omega_e_min"] > FLOOR and m_on["lockup"] == 1.0
+    assert ctrl._s > 1.03                                  # it saw the grabbier clutch
+    # and the pressure it applied is the plan's divided by that estimate, within [0, P_max]
+    n = scen.n_samples
+    p = res["P_clutch"][::scen.output_per_sample][:n]
+    p_ff = np.asarray(scen.sample_inputs(n)["P_clutch"], float)
+    assert np.all(p >= 0.0) and np.all(p <= veh.clutch.P_max + 1e-6)
+    assert np.min(p - p_ff) < -0.05 * p_ff.max()           # eased by more than 5 % of the plan's peak

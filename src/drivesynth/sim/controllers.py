@@ -197,12 +197,16 @@ def reference_signals(ctrl, u_sched, index_te):
                 d = tip_out_reserve(d, u_sched[:, U_GEAR], float(getattr(ctrl, "dt")), float(shaping["floor"]),
                                     shaping["reserve_by_gear"], float(shaping["tau"]))
             cols.append(d)
+        elif nm == "t_engine":      # the engine (oil) temperature the ECU measures, degC
+            from ..models.detailed.layout import U_TENG
+
+            cols.append(np.asarray(u_sched[:, U_TENG], float))
         elif nm == "one":
             cols.append(np.ones(u_sched.shape[0]))
         else:
             from ..errors import InputError
 
-            raise InputError(f"controller reference '{nm}': unknown signal; fix: use T_e_demand or one")
+            raise InputError(f"controller reference '{nm}': unknown signal; fix: use T_e_demand, t_engine or one")
     return np.ascontiguousarray(np.stack(cols, axis=1)) if cols else np.zeros((u_sched.shape[0], 0))
 
 
@@ -214,6 +218,8 @@ class SampledController:
         self.delay = int(delay)
         self.buf = [float(u0)] * (self.delay + 1)
         self.split = hasattr(ctrl, "output") and hasattr(ctrl, "update")
+        # a controller that also commands the clutch: clutch_pressure(t, y, ref, P_scheduled, gear) -> P_clutch
+        self.has_pressure = hasattr(ctrl, "clutch_pressure")
         self.takes_gear = False
         if not self.split:
             try:
@@ -240,6 +246,13 @@ class SampledController:
         if self.split:
             c.update(ua)
         return ua
+
+    def pressure(self, t, y, ref_k, p_sched, gear):
+        """The clutch pressure of sample t (the scenario's ``p_sched`` unless the controller commands it);
+        called after :meth:`command` of the same sample."""
+        if not self.has_pressure:
+            return p_sched
+        return float(self.ctrl.clutch_pressure(t, y, ref_k, p_sched, gear))
 
 
 def loop_signals(controller, dt, u_sched, index_te, ref=None, y_noise=None):

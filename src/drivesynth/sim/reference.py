@@ -176,6 +176,8 @@ def run_events(run, model, controller, ref, y_noise, y_quant, delay, *, rtol, at
         if controller is not None:
             y = model.measure(x, y_noise[k], y_quant)
             u[L.U_TE] = run.u_cmd[k] = sc.command(k, t0, y, ref[k], int(mode[L.M_GEAR]))
+            if sc.has_pressure:
+                u[L.U_PCLUTCH] = sc.pressure(t0, y, ref[k], u[L.U_PCLUTCH], int(mode[L.M_GEAR]))
         model.sample_update(t0, x, u, mode, mem, P, run.ev, run.cnt)
         t = t0
         n_ev_sample = 0

@@ -161,6 +161,8 @@ def _run_fast_python(run, ctrl, ref, y_noise, y_quant, delay):
     for k in range(run.n):
         y = _measure(run.x, y_noise[k], y_quant)
         u_s[k, L.U_TE] = run.u_cmd[k] = sc.command(k, k * run.dt, y, ref[k], int(run.mode[L.M_GEAR]))
+        if sc.has_pressure:
+            u_s[k, L.U_PCLUTCH] = sc.pressure(k * run.dt, y, ref[k], u_s[k, L.U_PCLUTCH], int(run.mode[L.M_GEAR]))
         K.run_span(k, k + 1, run.x, run.mode, run.mem, run.P, run.atol, run.rtol, run.work, run.cnt,
                    run.ev, u_s, run.dt, run.out_dt, run.out_x, run.out_mode, run.out_mem, run.out_u)
         if run.cnt[K.C_STATUS] >= 2:

@@ -207,6 +207,9 @@ class Tracking(SpecModel):
     K_speed_slip: Annotated[Num, Field(ge=0)] = Field(description="the engine-speed gain in N m s/rad in Slip")
     K_speed_slip_i: Annotated[Num, Field(ge=0)] = Field(
         default=0.0, description="the integral gain on the engine-speed error in N m/rad in Slip")
+    clutch_adapt_tau: Annotated[Num, Field(ge=0)] = Field(
+        default=0.0, description="the time constant in s of the clutch-friction estimate that scales the plan's "
+                                 "clutch pressure in Slip (0: the plan's pressure as is)")
 
 
 def _require_multiple(model, key, dt, what):
@@ -1392,7 +1395,10 @@ def _content(opt: _Optimizer, sol: Solution, kind: str) -> dict:
            "or Open (K_speed_neutral) and in Slip (K_speed_slip, plus K_speed_slip_i times the integral of the "
            "engine-speed error over the Slip phase, held while the command saturates); T_ff = the plan's T_e "
            "averaged over the sample, "
-           "before the plan T_e_before, after it the reference T_e_demand; sat to [T_e_min, full-load(omega_e)]")
+           "before the plan T_e_before, after it the reference T_e_demand; sat to [T_e_min, full-load(omega_e)]. "
+           "In Slip, with clutch_adapt_tau > 0, P_clutch = P_ff(t) / s: s estimates the clutch's friction against "
+           "H_m's, the clutch torque the engine feels (T_e - T_fric(omega_e, t_engine) - J_e domega_e/dt, with "
+           "the engine's friction map and measured temperature) over cap_d P, low-passed with clutch_adapt_tau")
     content = {
         "format": FORMAT, "kind": kind, "name": s.design.name,
         "vehicle": {"name": opt.veh.meta.name, "spec_hash": opt.veh.spec_hash},
@@ -1406,9 +1412,15 @@ def _content(opt: _Optimizer, sol: Solution, kind: str) -> dict:
         "schedule": sched,
         "tracking": {"law": law, "K_twist": _f(s.tracking.K_twist), "K_speed_neutral": _f(s.tracking.K_speed_neutral),
                      "K_speed_slip": _f(s.tracking.K_speed_slip),
-                     "K_speed_slip_i": _f(s.tracking.K_speed_slip_i), "ratios": {str(g): _f(r) for g, r in hm.ratio.items()},
+                     "K_speed_slip_i": _f(s.tracking.K_speed_slip_i),
+                     "clutch_adapt_tau": _f(s.tracking.clutch_adapt_tau),
+                     "clutch_model": {"J_e": _f(hm.J_e), "cap_d": _f(hm.cap_d), "P_max": _f(hm.P_max),
+                                      "friction": {"omega": _fl(opt.veh.engine.friction_speed),
+                                                   "t_engine": _fl(opt.veh.engine.friction_temperature),
+                                                   "T": [_fl(r) for r in opt.veh.engine.friction_torque]}},
+                     "ratios": {str(g): _f(r) for g, r in hm.ratio.items()},
                      "T_e_min": _f(lim.T_e_min), "full_load": {"omega": _fl(hm.fl_w), "T": _fl(hm.fl_T)},
-                     "ref_names": ["T_e_demand"]},
+                     "ref_names": ["T_e_demand", "t_engine"] if s.tracking.clutch_adapt_tau > 0 else ["T_e_demand"]},
         "limits": {"jerk_max": _f(lim.jerk_max), "T_e_min": _f(lim.T_e_min), "T_e_rate_max": _f(lim.T_e_rate_max),
                    "P_rate_max": _f(lim.P_rate_max), "omega_e_min": _f(lim.omega_e_min_factor * hm.idle)},
         "result": {"duration_s": _f(plan["t_end"] - plan["t_start"]), "duration_min_time_s": _f(sum(sol.T)),
@@ -1469,6 +1481,8 @@ class TrajectoryController:
         self.K_neutral = float(tr["K_speed_neutral"])
         self.K_slip = float(tr["K_speed_slip"])
         self.K_slip_i = float(tr.get("K_speed_slip_i", 0.0))
+        self.adapt_tau = float(tr.get("clutch_adapt_tau", 0.0))
+        self.cm = tr.get("clutch_model")
         self.ratios = {int(g): float(r) for g, r in tr["ratios"].items()}
         self.ratios[0] = 0.0
         self.fl_w = np.asarray(tr["full_load"]["omega"], float)
@@ -1495,6 +1509,8 @@ class TrajectoryController:
         self.reset()
 
     def reset(self):
+        self._s = 1.0           # the clutch's friction against H_m's, estimated in Slip (the pressure divisor)
+        self._prev = None       # (omega_e, T_e applied, P applied) of the previous Slip sample
         self._u = None
         self._i_err = 0.0       # integral of (omega_e_ref - omega_e) over the Slip phase [rad]
         self._i_pending = 0.0   # this sample's increment (0 when the command saturated), added by update()
@@ -1536,6 +1552,38 @@ class TrajectoryController:
         self._u = u
         return u
 
+    def _friction(self, w, t_engine):
+        fr = self.cm["friction"]
+        rows = [np.interp(abs(w), fr["omega"], r) for r in fr["T"]]
+        return float(np.interp(t_engine, fr["t_engine"], rows)) if len(rows) > 1 else float(rows[0])
+
+    def clutch_pressure(self, t, y, ref, p_ff, gear=None):
+        """The clutch pressure of sample t: the plan's ``p_ff`` (the scenario's P_clutch), in Slip divided by
+        the estimated friction ratio s when clutch_adapt_tau > 0 (a grabby clutch gets less pressure, a weak
+        one more).
+
+        s is the clutch torque the engine felt over the last sample, from the engine's own equation in Slip,
+        T_c = T_e - T_fric(omega_e, t_engine) - J_e domega_e/dt (the engine's friction map at the measured
+        temperature, ``ref[1]``), over the cap_d P that H_m predicts for the pressure applied; clipped to
+        [0.5, 2] and low-passed with clutch_adapt_tau."""
+        if self.adapt_tau <= 0.0 or not self.cm:
+            return p_ff
+        cm = self.cm
+        i = _phase_index(self.phases, t)
+        slip = 0 <= i < len(self.phases) and self.phases[i]["mode"] == "slip"
+        we = float(y[0])
+        ref = np.atleast_1d(np.asarray(ref, float))
+        t_eng = float(ref[1]) if ref.size > 1 else 90.0
+        if slip and self._prev is not None:
+            we0, te0, p0 = self._prev
+            if p0 > 0.05 * cm["P_max"]:
+                tc = te0 - self._friction(0.5 * (we + we0), t_eng) - cm["J_e"] * (we - we0) / self.dt
+                s_meas = min(max(tc / (cm["cap_d"] * p0), 0.5), 2.0)
+                self._s += (1.0 - math.exp(-self.dt / self.adapt_tau)) * (s_meas - self._s)
+        p = min(max(p_ff / self._s, 0.0), cm["P_max"]) if slip else p_ff
+        self._prev = (we, float(self._u if self._u is not None else 0.0), p) if slip else None
+        return p
+
     def update(self, u_applied):
         self._i_err += self._i_pending
         self._i_pending = 0.0
@@ -1558,6 +1606,7 @@ class FeedforwardOnly(TrajectoryController):
     def __init__(self, data):
         super().__init__(data)
         self.K_twist = self.K_neutral = self.K_slip = self.K_slip_i = 0.0
+        self.adapt_tau = 0.0
 
 
 def scenario_dict(data: dict, name: str | None = None, description: str | None = None) -> dict:
