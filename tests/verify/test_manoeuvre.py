@@ -44,7 +44,7 @@ def _run(veh, data, controller=True, **vp):
     v = veh.model_copy_with(vp, label="test", key_prefix="") if vp else veh
     scen = T.scenario_from_gains(data)
     res = simulate(v, scen, controller=T.controller_from_gains(data) if controller else None)
-    return res, scen, manoeuvre_indices(res, scen, data["plan"]["t_start"])
+    return res, scen, manoeuvre_indices(res, scen, data["plan"]["t_start"], idle=v.engine.idle_speed)
 
 
 # --------------------------------------------------------------------------
@@ -66,8 +66,9 @@ def test_shift_plan_indices_follow_the_event_log(veh):
     # no clutch in this shift: nothing slips, nothing is dissipated by the clutch
     assert not np.any(res["clutch"] == L.CLUTCH_SLIP)
     assert m["clutch_energy"] == 0.0
-    # the engine stays far from a stall in 2nd / 3rd at 30 km/h
+    # the engine stays far from a stall in 2nd / 3rd at 30 km/h; the stall requirement judges it against idle
     assert m["omega_e_min"] > 1.5 * IDLE
+    assert m["omega_e_min_idle"] == pytest.approx(m["omega_e_min"] / veh.engine.idle_speed, rel=1e-12)
 
 
 def test_feedback_makes_the_shift_plan_hold_on_H_M(veh):
@@ -120,6 +121,17 @@ def test_pedal_steps_are_not_manoeuvres(veh):
     # moves at 1.15 s)
     sh = load_scenario(scenario_path("shift_1_2"))
     assert is_manoeuvre(sh) and manoeuvre_start(sh) == pytest.approx(1.01, abs=1e-12)
+
+
+def test_a_clutch_estimate_without_its_temperature_reference_is_refused():
+    data = _plan("launch_default")
+    assert data["tracking"]["clutch_adapt_tau"] > 0
+    bad = json.loads(json.dumps(data))
+    bad["tracking"]["ref_names"] = ["T_e_demand"]
+    from drivesynth.errors import InputError
+
+    with pytest.raises(InputError, match="clutch_adapt_tau > 0 needs .* t_engine .*fix: re-run drivesynth design"):
+        T.controller_from_gains(bad)
 
 
 def test_a_launch_planned_at_the_kerb_mass_stalls_toward_the_floor_when_laden(veh):

@@ -52,6 +52,8 @@ EXPLAIN = {
                               "the clonk (rad/s); lower is better",
     "omega_e_min": "shifts and launches: lowest engine speed from the start of the manoeuvre (rad/s); a stall shows "
                    "here; higher is better",
+    "omega_e_min_idle": "shifts and launches: the lowest engine speed over the idle speed (the stall requirement "
+                        "judges this ratio); higher is better",
     "clutch_energy": "shifts and launches: energy dissipated by the slipping clutch (J), its wear; lower is better",
     "post_shift_pp": "shifts and launches: peak-to-peak of the low-passed acceleration in the 1 s after the end, the "
                      "shuffle left behind (m/s^2); lower is better",

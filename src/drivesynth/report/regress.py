@@ -51,7 +51,7 @@ DIRECTIONS = {
     "bl_once_per_reversal": +1, "bl_max_impact_speed": -1, "bl_max_crossing_impact_speed": -1,
     "bl_max_time_in_gap": 0, "bl_first_crossing_time": 0,
     "manoeuvre_time": -1, "lockup": +1, "manoeuvre_peak_jerk": -1, "manoeuvre_impact_speed": -1,
-    "post_shift_pp": -1, "omega_e_min": +1, "clutch_energy": -1,
+    "post_shift_pp": -1, "omega_e_min": +1, "omega_e_min_idle": +1, "clutch_energy": -1,
 }
 
 #: Absolute tolerance floors per index, in the index's unit (default :data:`ATOL_DEFAULT`).
@@ -59,7 +59,7 @@ ATOL = {
     "energy_residual": 1e-8, "response_delay": 0.002, "rise_time": 0.002, "settling_time": 0.02,
     "bl_max_time_in_gap": 0.002, "bl_first_crossing_time": 0.002, "u_saturation": 0.005,
     "damping_ratio": 0.002, "shuffle_frequency_hz": 0.02, "overshoot": 0.005, "first_shuffle_pp_rel": 0.005,
-    "manoeuvre_time": 0.002, "omega_e_min": 0.05, "clutch_energy": 1.0,
+    "manoeuvre_time": 0.002, "omega_e_min": 0.05, "omega_e_min_idle": 5e-4, "clutch_energy": 1.0,
 }
 ATOL_DEFAULT = 1e-6
 

@@ -1483,6 +1483,10 @@ class TrajectoryController:
         self.K_slip_i = float(tr.get("K_speed_slip_i", 0.0))
         self.adapt_tau = float(tr.get("clutch_adapt_tau", 0.0))
         self.cm = tr.get("clutch_model")
+        if self.adapt_tau > 0.0 and (not self.cm or "t_engine" not in self.ref_names):
+            raise InputError("gain file: tracking.clutch_adapt_tau > 0 needs tracking.clutch_model and the reference "
+                             "t_engine in tracking.ref_names; fix: re-run drivesynth design launch")
+        self._i_teng = self.ref_names.index("t_engine") if "t_engine" in self.ref_names else -1
         self.ratios = {int(g): float(r) for g, r in tr["ratios"].items()}
         self.ratios[0] = 0.0
         self.fl_w = np.asarray(tr["full_load"]["omega"], float)
@@ -1564,16 +1568,16 @@ class TrajectoryController:
 
         s is the clutch torque the engine felt over the last sample, from the engine's own equation in Slip,
         T_c = T_e - T_fric(omega_e, t_engine) - J_e domega_e/dt (the engine's friction map at the measured
-        temperature, ``ref[1]``), over the cap_d P that H_m predicts for the pressure applied; clipped to
+        temperature, the reference ``t_engine``), over the cap_d P that H_m predicts for the pressure applied; clipped to
         [0.5, 2] and low-passed with clutch_adapt_tau."""
-        if self.adapt_tau <= 0.0 or not self.cm:
+        if self.adapt_tau <= 0.0:
             return p_ff
         cm = self.cm
         i = _phase_index(self.phases, t)
         slip = 0 <= i < len(self.phases) and self.phases[i]["mode"] == "slip"
         we = float(y[0])
         ref = np.atleast_1d(np.asarray(ref, float))
-        t_eng = float(ref[1]) if ref.size > 1 else 90.0
+        t_eng = float(ref[self._i_teng])
         if slip and self._prev is not None:
             we0, te0, p0 = self._prev
             if p0 > 0.05 * cm["P_max"]:

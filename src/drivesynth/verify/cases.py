@@ -386,7 +386,7 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     row["shuffle_band_energy"] = _nanmax(e["shuffle_band_energy"] for e in evs)
     row["event_vdv"] = _nanmax(e["vdv"] for e in evs)
     row.update(bl.figures())
-    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario)))
+    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario), idle=veh.engine.idle_speed))
     for i, e in enumerate(evs, start=1):
         for k in PER_EVENT_KEYS:
             row[f"e{i}.{k}"] = float(e[k])

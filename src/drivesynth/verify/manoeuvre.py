@@ -25,7 +25,9 @@ indices (verify.indices) do not apply to it; these do:
 * ``post_shift_pp`` [m/s^2]: peak-to-peak of a_f over the 1 s after
   ``man_t1`` (the shuffle the engagement leaves).
 * ``omega_e_min`` [rad/s]: the lowest engine speed from ``man_t0`` to the
-  end of the run (a stall shows here first).
+  end of the run (a stall shows here first); ``omega_e_min_idle``: the same
+  over the case's idle speed (what a stall requirement judges, the same for
+  any engine).
 * ``clutch_energy`` [J]: the energy the clutch dissipates while slipping
   over the run, the integral of eq. 28's slip power P_th (the simulator's
   clutch power check, ``res.clutch_power.slip_loss_J``).
@@ -43,7 +45,7 @@ from ..models.detailed import layout as L
 
 #: the judged / plotted indices, then the window they were taken over
 MANOEUVRE_INDEX_KEYS = ("manoeuvre_time", "lockup", "manoeuvre_peak_jerk", "manoeuvre_impact_speed",
-                        "post_shift_pp", "omega_e_min", "clutch_energy")
+                        "post_shift_pp", "omega_e_min", "omega_e_min_idle", "clutch_energy")
 MANOEUVRE_KEYS = MANOEUVRE_INDEX_KEYS + ("man_t0", "man_t1")
 
 #: after the manoeuvre's end, the window of the engagement shunt [s]
@@ -79,8 +81,9 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
     return first * scen.dt
 
 
-def manoeuvre_indices(res, scen, plan_start: float | None = None) -> dict[str, float]:
-    """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result."""
+def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | None = None) -> dict[str, float]:
+    """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result; ``idle``: the
+    engine's idle speed in rad/s (for ``omega_e_min_idle``; NaN without it)."""
     from .indices import lowpass_zero_phase
 
     out = {k: math.nan for k in MANOEUVRE_KEYS}
@@ -114,6 +117,8 @@ def manoeuvre_indices(res, scen, plan_start: float | None = None) -> dict[str, f
         out["post_shift_pp"] = float(np.ptp(af[mp])) if np.count_nonzero(mp) > 1 else math.nan
     we = res["omega_e"]
     out["omega_e_min"] = float(np.min(we[t >= t0 - 1e-12]))
+    if idle is not None:
+        out["omega_e_min_idle"] = out["omega_e_min"] / float(idle)
     out["clutch_energy"] = float(res.clutch_power.slip_loss_J)      # eq. 28's P_th, integrated by the simulator
     return out
 
