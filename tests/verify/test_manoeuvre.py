@@ -322,3 +322,6 @@ def test_clutch_adaptation_holds_the_launch_at_the_laden_grabby_clutch_corner(ve
     p_ff = np.asarray(scen.sample_inputs(n)["P_clutch"], float)
     assert np.all(p >= 0.0) and np.all(p <= veh.clutch.P_max + 1e-6)
     assert np.min(p - p_ff) < -0.05 * p_ff.max()           # eased by more than 5 % of the plan's peak
+    # a pressure commanded sample by sample still closes the energy and clutch power balances (eq. 28)
+    assert res.energy.relative < 1e-6
+    assert res.clutch_power.residual_rel < 1e-6 and res.clutch_power.min_slip_power_W >= -1e-9
