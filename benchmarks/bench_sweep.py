@@ -58,7 +58,8 @@ def main(argv=None):
     from drivesynth.spec.campaign import Campaign
     from drivesynth.verify.cases import Context, expand, run_case
     from drivesynth.verify.run import rows_to_csv
-    from drivesynth.verify.sweep import default_workers, run_cases, warm_dask
+    from drivesynth.base.parallel import default_workers
+    from drivesynth.verify.sweep import run_cases, warm_dask
 
     workers = a.workers or default_workers()
     spec = json.loads(json.dumps(BENCH))
@@ -99,7 +100,7 @@ def main(argv=None):
     out["bit_identical"] = identical
     if not a.no_default:
         with tempfile.TemporaryDirectory() as d:
-            cmd = [sys.executable, "-m", "drivesynth.verify.cli", "verify", "default", "--out", d]
+            cmd = [sys.executable, "-m", "drivesynth.cli", "verify", "default", "--out", d]
             if a.workers:
                 cmd += ["--workers", str(a.workers)]
             t = time.perf_counter()

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from drivesynth.synth.trajopt import script_main
+from drivesynth.cli import main
 
 if __name__ == "__main__":
-    sys.exit(script_main("launch"))
+    sys.exit(main(["design", "launch", *sys.argv[1:]]))

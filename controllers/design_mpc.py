@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 
-from drivesynth.synth.cli import main
+from drivesynth.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["design", "mpc", *sys.argv[1:]]))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from drivesynth.models.reduced import reduce
+from drivesynth.reduction import reduce
 from drivesynth.spec import default_vehicle_path, load_vehicle
 
 

@@ -1,4 +1,4 @@
-"""H_m as a hybrid model, simulated through drivesynth.sim.simulate(model="Hm")."""
+"""H_m as a hybrid model, simulated through drivesynth.reduction.simulate(model="Hm")."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import control
 import numpy as np
 import pytest
 
-from drivesynth.errors import InputError
+from drivesynth.base.errors import InputError
 from drivesynth.models.detailed import layout as L
 from drivesynth.models.reduced import layout as RL
 from drivesynth.sim.derived import DERIVED
 from drivesynth.sim.result import SimulationResult
-from drivesynth.sim.simulate import input_schedule, simulate
+from drivesynth.reduction import simulate
+from drivesynth.sim.context import input_schedule
 from drivesynth.spec import Scenario, load_scenario, scenario_path
 
 SCEN = ("launch_1st", "shift_2_3", "tip_out_tip_in_2nd", "slope_start")

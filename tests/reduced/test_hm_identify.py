@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from drivesynth.models.reduced import reduce
-from drivesynth.models.reduced.identify import hm_step_response, linear_step_response
+from drivesynth.reduction import reduce
+from drivesynth.reduction.identify import hm_step_response, linear_step_response
 
 GEARS = (1, 2, 3, 4, 5)
 

@@ -18,7 +18,7 @@ from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.params import build_params, overall_ratios
 from drivesynth.models.reduced import hybrid as RH
 from drivesynth.models.reduced import layout as RL
-from drivesynth.models.reduced.identify import fit_damped_sine, linear_step_response
+from drivesynth.reduction.identify import fit_damped_sine, linear_step_response
 
 GEARS = (1, 2, 3, 4, 5)
 
@@ -233,8 +233,8 @@ def test_linear_step_response_against_python_control(rm):
 
 
 def test_reduce_rejects_bad_input(veh):
-    from drivesynth.errors import InputError
-    from drivesynth.models.reduced import reduce
+    from drivesynth.base.errors import InputError
+    from drivesynth.reduction import reduce
 
     with pytest.raises(InputError, match="b_method"):
         reduce(veh, b_method="guess")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from drivesynth.report.cli import main
+from drivesynth.cli import main
 from drivesynth.report.regress import compare_summaries, directions, load_summary
 from drivesynth.verify.run import verify_campaign
 

@@ -7,8 +7,8 @@ import re
 import pytest
 
 from drivesynth.report import html as report_html
-from drivesynth.report.cli import main as report_main
-from drivesynth.verify.cli import main as verify_main
+from drivesynth.cli import main as report_main
+from drivesynth.cli import main as verify_main
 
 from test_regress import CAMPAIGN
 

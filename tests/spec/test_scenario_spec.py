@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.spec import (
     Scenario,
     default_vehicle_path,

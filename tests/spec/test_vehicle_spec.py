@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from drivesynth.errors import InputError, SpecError
+from drivesynth.base.errors import InputError, SpecError
 from drivesynth.spec import Scenario, Vehicle, default_vehicle_path, load_any, load_vehicle
 
 DEFAULT = default_vehicle_path()

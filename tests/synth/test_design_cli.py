@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from drivesynth.errors import InputError
+from drivesynth.base.errors import InputError
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.spec.common import repo_root
-from drivesynth.synth import cli as scli
+from drivesynth import cli
+from drivesynth.synth import registry as scli
 from drivesynth.synth import gains
 
 ROOT = repo_root()
@@ -21,7 +22,7 @@ SETTINGS = ROOT / "controllers" / "settings" / "lqr.toml"
 
 
 def _run(argv, capsys):
-    code = scli.main(argv)
+    code = cli.main(argv)
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -110,7 +111,7 @@ def test_script_exit_code_on_bad_settings(tmp_path):
 def test_usage_errors_exit_2(capsys):
     for argv in (["design"], ["design", "pid"], ["design", "lqr", "--bogus"]):
         with pytest.raises(SystemExit) as ei:
-            scli.main(argv)
+            cli.main(argv)
         assert ei.value.code == 2
     capsys.readouterr()
 
@@ -126,19 +127,19 @@ def test_mpc_design_through_the_cli_matches_the_committed_gain_file(tmp_path, ca
         scli.run_design("mpc", out=tmp_path / "m.json", header=tmp_path / "m.h")
 
 
-def test_controller_for_cli(tmp_path, capsys):
+def test_controller_for_run(tmp_path, capsys):
     veh = load_vehicle(default_vehicle_path())
     out = tmp_path / "g.json"
     assert _run(["design", "lqr", "--out", str(out)], capsys)[0] == 0
     scen = load_scenario(scenario_path("tip_in_2nd"))
-    c = scli.controller_for_cli(out, veh, scen)
+    c = scli.controller_for_run(out, veh, scen)
     assert c.x0[1] > 100.0 and c.x0[2] > 10.0          # the filter starts at the measured speeds
     data = json.loads(out.read_text())
     data["vehicle"]["spec_hash"] = "f" * 64
     other = tmp_path / "other.json"
     gains.write_gain_file(other, data)
     with pytest.raises(InputError, match="designed for vehicle"):
-        scli.controller_for_cli(other, veh, scen)
+        scli.controller_for_run(other, veh, scen)
 
 
 def test_top_level_cli_has_the_design_verb_when_wired(tmp_path, capsys):
@@ -158,7 +159,7 @@ def test_top_level_cli_has_the_design_verb_when_wired(tmp_path, capsys):
 def test_main_job_redesigns_a_stale_default_gain_file_and_loads_an_up_to_date_one():
     """drivesynth verify (no campaign) designs the default controllers, or loads them when up to date."""
     from drivesynth.spec import campaign_path
-    from drivesynth.synth.cli import default_out, ensure_designs, stale_reason
+    from drivesynth.synth.registry import default_out, ensure_designs, stale_reason
 
     path = default_out("lqr")
     original = path.read_bytes()
@@ -185,7 +186,7 @@ def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings():
     no longer matches the gain file (here: the gain file's recorded settings edited), the main job designs
     it again from it, deterministically."""
     from drivesynth.spec import campaign_path
-    from drivesynth.synth.cli import ensure_designs, stale_reason
+    from drivesynth.synth.registry import ensure_designs, stale_reason
 
     path = ROOT / "controllers" / "gains" / "shift_3_4.json"
     settings = ROOT / "controllers" / "settings" / "shift_3_4.toml"
@@ -208,7 +209,7 @@ def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings():
 def test_settings_kind_names_the_design_a_settings_file_is_for():
     """A missing controllers/gains/NAME.json is designed from controllers/settings/NAME.toml: the kind comes
     from which settings model accepts the file."""
-    from drivesynth.synth.cli import settings_kind
+    from drivesynth.synth.registry import settings_kind
 
     st = ROOT / "controllers" / "settings"
     assert settings_kind(st / "shift_3_4.toml") == "shift"

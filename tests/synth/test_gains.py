@@ -8,9 +8,9 @@ import os
 import numpy as np
 import pytest
 
-from drivesynth.errors import InputError
+from drivesynth.base.errors import InputError
 from drivesynth.spec import default_vehicle_path, load_vehicle
-from drivesynth.synth import gains
+from drivesynth.synth import gains, registry
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_vehicle_hash_mismatch(tmp_path, veh):
     c["vehicle"] = {"name": "other car", "spec_hash": "0" * 64}
     p = gains.write_gain_file(tmp_path / "g.json", c)
     with pytest.raises(InputError, match="designed for vehicle 'other car'.*fix: re-run the design"):
-        gains.load_controller(p, veh)
+        registry.load_controller(p, veh)
 
 
 def test_dispatch_on_kind(veh):
@@ -97,7 +97,7 @@ def test_dispatch_on_kind(veh):
     from drivesynth.synth.mpc import MPCController
 
     root = default_vehicle_path().parents[2]
-    lqr = gains.load_controller(root / "controllers" / "gains" / "lqr_default.json", veh)
-    mpc = gains.load_controller(root / "controllers" / "gains" / "mpc_default.json", veh)
+    lqr = registry.load_controller(root / "controllers" / "gains" / "lqr_default.json", veh)
+    mpc = registry.load_controller(root / "controllers" / "gains" / "mpc_default.json", veh)
     assert isinstance(lqr, LqrController) and isinstance(mpc, MPCController)
     assert lqr.dt == mpc.dt == 0.01

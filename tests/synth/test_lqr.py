@@ -18,13 +18,14 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from drivesynth.errors import InputError, SpecError
-from drivesynth.models.reduced import reduce
+from drivesynth.base.errors import InputError, SpecError
+from drivesynth.reduction import reduce
 from drivesynth.sim.controllers import LinearController
-from drivesynth.sim.simulate import input_schedule, simulate
+from drivesynth.reduction import simulate
+from drivesynth.sim.context import input_schedule
 from drivesynth.spec import Scenario, default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.spec.common import repo_root
-from drivesynth.synth import gains, lqr
+from drivesynth.synth import gains, lqr, registry
 from drivesynth.synth.export import lqr_header
 from drivesynth.verify.indices import event_indices
 
@@ -52,7 +53,7 @@ def content(veh, rm):
 
 @pytest.fixture(scope="module")
 def ctrl(content, veh):
-    return gains.load_controller(content, veh)
+    return registry.load_controller(content, veh)
 
 
 def _zoh(A, B, dt):
@@ -165,7 +166,7 @@ def test_neutral_and_reverse_pass_the_demand_through(ctrl, content):
 @pytest.mark.parametrize("model", ["HM", "Hm"])
 def test_tip_in_2nd_halves_the_first_shuffle_without_slowing_the_response(veh, model):
     scen = load_scenario(scenario_path("tip_in_2nd"))
-    c = gains.load_controller(ROOT / "controllers" / "gains" / "lqr_default.json", veh)
+    c = registry.load_controller(ROOT / "controllers" / "gains" / "lqr_default.json", veh)
     lqr.prime(c, veh, scen)
     open_ = simulate(veh, scen, model=model)
     closed = simulate(veh, scen, controller=c, model=model)
@@ -195,7 +196,7 @@ def test_saturation_does_not_wind_up(veh, rm):
     """Demand above u_max for 1.5 s, then well below: the command returns to the demand at once."""
     raw = _raw_settings()
     raw["limits"]["u_max"] = 70.0
-    c = gains.load_controller(json.loads(gains.dumps(lqr.design(veh, raw, rm=rm))), veh)
+    c = registry.load_controller(json.loads(gains.dumps(lqr.design(veh, raw, rm=rm))), veh)
     scen = _tip_in(T_e={"t": [0.0, 1.0, 1.02, 2.5, 2.52, 5.0], "value": [20.0, 20.0, 100.0, 100.0, 40.0, 40.0]})
     lqr.prime(c, veh, scen)
     r = simulate(veh, scen, controller=c, model="Hm")
@@ -203,7 +204,7 @@ def test_saturation_does_not_wind_up(veh, rm):
     assert np.max(u) <= 70.0 and np.sum(u >= 70.0 - 1e-9) > 100          # it was saturated
     assert np.all(np.abs(u[280:] - 40.0) < 2.0)                           # 0.3 s after the drop
     raw["lqr"]["anti_windup"] = 0.0                                        # without: it winds up
-    c0 = gains.load_controller(json.loads(gains.dumps(lqr.design(veh, raw, rm=rm))), veh)
+    c0 = registry.load_controller(json.loads(gains.dumps(lqr.design(veh, raw, rm=rm))), veh)
     lqr.prime(c0, veh, scen)
     u0 = simulate(veh, scen, controller=c0, model="Hm").u_command
     assert np.max(np.abs(u0[280:] - 40.0)) > 5.0

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivesynth.errors import InputError, SpecError
-from drivesynth.sim.simulate import simulate
+from drivesynth.base.errors import InputError, SpecError
+from drivesynth.reduction import simulate
 from drivesynth.spec import Scenario, default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.spec.common import read_toml
 from drivesynth.synth import mpc
@@ -138,7 +138,7 @@ def test_discrete_model_and_kalman_gain_are_independent_answers(veh, content, se
     import control
     import scipy.linalg as sla
 
-    from drivesynth.models.reduced import reduce
+    from drivesynth.reduction import reduce
 
     rm = reduce(veh)
     for key, gd in content["gears"].items():
@@ -161,7 +161,8 @@ def test_discrete_model_and_kalman_gain_are_independent_answers(veh, content, se
 
 
 def test_gain_file_round_trip_is_byte_identical(tmp_path, veh, settings, content):
-    from drivesynth.synth.gains import load_controller, read_gain_file, write_gain_file
+    from drivesynth.synth.gains import read_gain_file, write_gain_file
+    from drivesynth.synth.registry import load_controller
 
     p1 = write_gain_file(tmp_path / "a.json", content)
     p2 = write_gain_file(tmp_path / "b.json", mpc.design(veh, settings))
@@ -376,7 +377,7 @@ def test_minus_friction_floor_is_the_friction_table(veh, settings):
 def test_gap_model_is_h_m_with_the_shaft_free(veh, content):
     """The estimator's gap model: H_m's A with k = b = 0 (nothing depends on the position in the gap), and
     the filter never corrects that position (no measurement sees it)."""
-    from drivesynth.models.reduced import reduce
+    from drivesynth.reduction import reduce
     from drivesynth.models.reduced.reduction import a_matrix
 
     rm = reduce(veh)
@@ -510,7 +511,7 @@ def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
     """The MPC's demand reference carries the tip-out reserve (the LQR's, per gear: wheel torque / ratio),
     through the same reference signals as every controller."""
     from drivesynth.sim.controllers import reference_signals
-    from drivesynth.sim.simulate import input_schedule
+    from drivesynth.sim.context import input_schedule
 
     ctrl = mpc.controller_from_gains(content)
     R = settings.limits.tip_out_reserve

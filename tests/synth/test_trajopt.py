@@ -23,11 +23,12 @@ import math
 import numpy as np
 import pytest
 
-from drivesynth.errors import InputError, SpecError
+from drivesynth.base.errors import InputError, SpecError
 from drivesynth.models.detailed import layout as L
-from drivesynth.sim.simulate import simulate
+from drivesynth.reduction import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle
-from drivesynth.synth import gains
+from drivesynth import cli
+from drivesynth.synth import gains, registry
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.indices import lowpass_zero_phase
 
@@ -223,7 +224,7 @@ def test_shift_replay_follows_the_plan_on_Hm(veh, shift):
 def test_shift_runs_on_HM(veh, shift):
     _, _, data = shift
     scen = T.scenario_from_gains(data)
-    ctrl = gains.load_controller(data, veh)
+    ctrl = registry.load_controller(data, veh)
     res = simulate(veh, scen, controller=ctrl)               # H_M
     ol = simulate(veh, scen)                                 # H_M, feedforward alone
     for r in (res, ol):
@@ -373,11 +374,11 @@ def test_gain_file_roundtrip_and_determinism(veh, shift, tmp_path):
     p = gains.write_gain_file(tmp_path / "s.json", data)
     back = gains.read_gain_file(p)
     assert back["kind"] == "shift" and back["vehicle"]["spec_hash"] == veh.spec_hash
-    ctrl = gains.load_controller(p, veh)
+    ctrl = registry.load_controller(p, veh)
     assert isinstance(ctrl, T.TrajectoryController) and ctrl.dt == data["dt"]
     other = veh.model_copy_with({"body.M_v": 1300.0})
     with pytest.raises(InputError, match="designed for vehicle"):
-        gains.load_controller(p, other)
+        registry.load_controller(p, other)
     again = T.design_shift(veh, T.load_shift_settings())
     assert gains.dumps(again) == p.read_text()                  # byte-identical for the same inputs
 
@@ -392,7 +393,7 @@ def test_feedforward_controller_equals_the_scenario_table(veh, launch):
 
 def test_design_script_writes_gain_file_and_scenario(tmp_path, capsys):
     out, sc = tmp_path / "l.json", tmp_path / "trajopt_launch.toml"
-    assert T.script_main("launch", ["--out", str(out), "--scenario", str(sc)]) == 0
+    assert cli.main(["design", "launch", "--out", str(out), "--scenario", str(sc)]) == 0
     data = gains.read_gain_file(out)
     scen = load_scenario(sc)
     assert scen.name == "trajopt_launch"
@@ -400,7 +401,7 @@ def test_design_script_writes_gain_file_and_scenario(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[design]\nname = 1\n")
     out2 = tmp_path / "x.json"
-    assert T.script_main("launch", ["--settings", str(bad), "--out", str(out2)]) == 2
+    assert cli.main(["design", "launch", "--settings", str(bad), "--out", str(out2)]) == 2
     assert not out2.exists()
     assert "design.name" in capsys.readouterr().err
 

@@ -7,11 +7,11 @@ import json
 import pytest
 from verify_helpers import SMALL, write
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.spec import campaign_path, load_campaign, load_requirements
 from drivesynth.spec.common import repo_root
 from drivesynth.verify.cases import expand, sample_seed
-from drivesynth.verify.cli import main
+from drivesynth.cli import main
 from drivesynth.verify.verdicts import check_requirements
 
 REQS = repo_root() / "specs" / "requirements" / "default.toml"

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from drivesynth.verify import iso2631
-from drivesynth.verify.cli import main
+from drivesynth.cli import main
 
 FS, T0, ZETA, FD, DELTA, A0 = 1000.0, 1.0, 0.1, 5.0, 2.0, 0.5
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from verify_helpers import write
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.models.detailed import layout as L
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import campaign_path, default_vehicle_path, load_campaign, load_scenario, load_vehicle, scenario_path
@@ -23,7 +23,7 @@ from drivesynth.spec.common import repo_root
 from drivesynth.synth import gains
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.cases import expand
-from drivesynth.verify.cli import main
+from drivesynth.cli import main
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS, is_manoeuvre, manoeuvre_indices, manoeuvre_start
 
 GAINS = repo_root() / "controllers" / "gains"
@@ -128,7 +128,7 @@ def test_a_clutch_estimate_without_its_temperature_reference_is_refused():
     assert data["tracking"]["clutch_adapt_tau"] > 0
     bad = json.loads(json.dumps(data))
     bad["tracking"]["ref_names"] = ["T_e_demand"]
-    from drivesynth.errors import InputError
+    from drivesynth.base.errors import InputError
 
     with pytest.raises(InputError, match="clutch_adapt_tau > 0 needs .* t_engine .*fix: re-run drivesynth design"):
         T.controller_from_gains(bad)

@@ -8,9 +8,9 @@ import math
 import pytest
 from verify_helpers import CONTROLLERS, SMALL, write
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.spec.requirements import Requirements
-from drivesynth.verify.cli import main
+from drivesynth.cli import main
 from drivesynth.verify.run import verify_campaign
 from drivesynth.verify.verdicts import case_verdicts, evaluate, index_statistics
 

@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from drivesynth.base.errors import InputError
+from drivesynth.base.io import atomic_write_text
+from drivesynth.report.plots import pyplot
 
 CTRL_COLORS = {"open_loop": "#888888", "damper": "#1f77b4", "lqr": "#2ca02c", "mpc": "#d62728"}
 #: Indices shown first (and their short explanation); every other index follows.
@@ -65,17 +67,8 @@ EXPLAIN = {
 # --------------------------------------------------------------------------
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _png(fig, dpi=80) -> str:
-    plt = _plt()
+    plt = pyplot()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
@@ -92,12 +85,12 @@ def _pool(workers, n_tasks):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from ..verify.sweep import _start_method, default_workers
+    from drivesynth.base.parallel import default_workers, start_method
 
     n = min(default_workers() if workers is None else int(workers), n_tasks)
-    if n <= 1 or _start_method() != "fork":
+    if n <= 1 or start_method() != "fork":
         return None
-    _plt()          # imported once here: the forked workers inherit it
+    pyplot()          # imported once here: the forked workers inherit it
     return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
 
 
@@ -172,7 +165,7 @@ nav a{margin-right:14px}
 
 
 def _load(dir_: Path):
-    from ..verify.run import read_indices_csv
+    from drivesynth.verify.run import read_indices_csv
 
     sp, cp = dir_ / "summary.json", dir_ / "indices.csv"
     for p in (sp, cp):
@@ -190,7 +183,7 @@ def _load(dir_: Path):
 
 
 def _campaign(summary: dict, campaign):
-    from ..verify.run import as_campaign
+    from drivesynth.verify.run import as_campaign
 
     src = campaign if campaign is not None else summary["campaign"].get("source")
     try:
@@ -205,7 +198,7 @@ def _campaign(summary: dict, campaign):
 
 
 def _section_header(summary, camp) -> str:
-    from .. import __version__
+    from drivesynth import __version__
 
     c = summary["campaign"]
     verdict = summary.get("verdict", "?")
@@ -242,7 +235,7 @@ def _section_header(summary, camp) -> str:
     out.append("<h3>Controllers</h3><table><tr><th>name</th><th>kind</th><th>settings / gain file</th>"
                "<th>gain-file hash (sha256)</th></tr>")
     if camp is not None:
-        from ..verify.cases import Context
+        from drivesynth.verify.cases import Context
 
         ctx = Context.of(camp)
         for name, spec in sorted(ctx.controllers.items()):
@@ -332,7 +325,7 @@ def _ctrl_color(c, ctrls):
 def _boxplot_index(rows, key, classes, ctrls, req_lines):
     """Box plots of ``key`` per scenario class, one box per controller that has values in that class (the
     classes without any value for it, e.g. the pedal steps for a shift index, are left out)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(12, 2.7))
     vals = {}
     for r in rows:
@@ -369,7 +362,7 @@ def _boxplot_index(rows, key, classes, ctrls, req_lines):
 
 
 def _section_distributions(summary, rows, submit=_submitter(None)) -> str:
-    from ..verify.cases import INDEX_KEYS
+    from drivesynth.verify.cases import INDEX_KEYS
 
     classes = sorted({r["class"] for r in rows})
     ctrls = sorted({r["controller"] for r in rows}, key=lambda c: (c != "open_loop", c))
@@ -403,7 +396,7 @@ def _section_distributions(summary, rows, submit=_submitter(None)) -> str:
 
 def _dist_block(key, classes, ctrls, req_lines) -> str | None:
     """The heading, explanation and box plot of one index (None: the same value in every case)."""
-    from ..verify.cli import INDEX_UNITS
+    from drivesynth.verify.catalogue import INDEX_UNITS
 
     rows = _SHARED["rows"]          # set by build_report (and inherited by the pool's workers)
     v = np.array([_f(r.get(key)) for r in rows])
@@ -419,9 +412,9 @@ def _dist_block(key, classes, ctrls, req_lines) -> str | None:
 
 
 def _trace_figure(cr, title):
-    from ..verify.indices import lowpass_zero_phase
+    from drivesynth.verify.indices import lowpass_zero_phase
 
-    plt = _plt()
+    plt = pyplot()
     res = cr.result
     t = res.t
     fs = 1.0 / float(t[1] - t[0])
@@ -521,7 +514,7 @@ def _section_worst(summary, camp, futures=None) -> tuple[str, str, dict]:
 
 def _worst_block(cid, reqs):
     """Re-simulate one worst case: its heading, figures and trace (out), its backlash rows (bl), its energy."""
-    from ..verify.cases import Context, expand, find_case, run_case
+    from drivesynth.verify.cases import Context, expand, find_case, run_case
 
     camp = _SHARED["camp"]
     if "cases" not in _SHARED:
@@ -589,7 +582,8 @@ def _section_hm(summary, camp, dir_: Path, compare_models: bool) -> str:
     if camp is None:
         out.append("<p>The campaign file was not found: vehicle unknown.</p>")
         return "\n".join(out)
-    from ..models.reduced.compare import compare, plot_comparison
+    from drivesynth.report.comparison import plot_comparison
+    from drivesynth.verify.agreement import compare
 
     cmp = compare(camp.vehicle, keep_results=True)
     results = cmp.pop("_results")
@@ -626,7 +620,7 @@ def _hm_task(summary, dir_, compare_models):
 
 
 def _section_energy(summary, rows, energy) -> str:
-    plt = _plt()
+    plt = pyplot()
     out = ['<h2 id="energy">7. Energy residuals</h2>',
            '<p class="explain">A check of the simulation itself, not of the controllers: in every case the '
            "energy put in by the engine must equal the change of kinetic and elastic energy plus the work "
@@ -716,7 +710,6 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
 
 def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None) -> Path:
     """Build the report and write ``dir_/index.html`` atomically; return its path."""
-    from ..verify.run import atomic_write_text
 
     dir_ = Path(dir_)
     if not dir_.is_dir():

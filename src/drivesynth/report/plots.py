@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
-def _plt():
+__all__ = ["plot_result", "pyplot"]
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed), imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,7 +23,7 @@ def plot_result(res, path=None, title=None, others=()):
 
     ``others``: further results (e.g. the reference path or H_m) drawn dashed on top.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(6, 1, figsize=(10, 13), sharex=True)
     t = res.t
     ax[0].plot(t, res["engine_speed_rpm"], label="engine (rpm)")

@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import InputError
+from drivesynth.base.errors import InputError
 
 #: Default relative tolerance.
 RTOL = 0.02

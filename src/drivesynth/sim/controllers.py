@@ -192,19 +192,19 @@ def reference_signals(ctrl, u_sched, index_te):
         if nm == "T_e_demand":
             d = u_sched[:, index_te]
             if shaping:
-                from ..models.detailed.layout import U_GEAR
+                from drivesynth.models.detailed.layout import U_GEAR
 
                 d = tip_out_reserve(d, u_sched[:, U_GEAR], float(getattr(ctrl, "dt")), float(shaping["floor"]),
                                     shaping["reserve_by_gear"], float(shaping["tau"]))
             cols.append(d)
         elif nm == "t_engine":      # the engine (oil) temperature the ECU measures, degC
-            from ..models.detailed.layout import U_TENG
+            from drivesynth.models.detailed.layout import U_TENG
 
             cols.append(np.asarray(u_sched[:, U_TENG], float))
         elif nm == "one":
             cols.append(np.ones(u_sched.shape[0]))
         else:
-            from ..errors import InputError
+            from drivesynth.base.errors import InputError
 
             raise InputError(f"controller reference '{nm}': unknown signal; fix: use T_e_demand, t_engine or one")
     return np.ascontiguousarray(np.stack(cols, axis=1)) if cols else np.zeros((u_sched.shape[0], 0))
@@ -259,7 +259,7 @@ def loop_signals(controller, dt, u_sched, index_te, ref=None, y_noise=None):
     """Check the controller's sample time and build the (ref, y_noise) arrays of a closed-loop run."""
     n = u_sched.shape[0]
     if controller is not None and abs(getattr(controller, "dt", dt) - dt) > 1e-12:
-        from ..errors import InputError
+        from drivesynth.base.errors import InputError
 
         raise InputError(f"controller.dt: {controller.dt} s differs from the scenario's dt = {dt} s; "
                          "fix: design the controller at the scenario's sample time or set scenario.dt")

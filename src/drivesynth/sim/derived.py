@@ -2,14 +2,14 @@
 
 import numpy as np
 
-from ..models.detailed import layout as L
-from ..models.detailed._jit import njit
-from ..models.detailed.backlash import t_sma
-from ..models.detailed.clutch import t_clutch_slip
-from ..models.detailed.clutch_springs import t_springs
-from ..models.detailed.crankshaft import t_fric
-from ..models.detailed.rhs import clutch_torque_locked, kinetic_energy, potential_energy, rhs
-from ..models.detailed.tire import tire_elastic
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit
+from drivesynth.models.detailed.backlash import t_sma
+from drivesynth.models.detailed.clutch import t_clutch_slip
+from drivesynth.models.detailed.clutch_springs import t_springs
+from drivesynth.models.detailed.crankshaft import t_fric
+from drivesynth.models.detailed.rhs import clutch_torque_locked, kinetic_energy, potential_energy, rhs
+from drivesynth.models.detailed.tire import tire_elastic
 
 DERIVED = (
     ("T_fric", "N m"), ("T_clutch", "N m"), ("T_springs", "N m"), ("T_p", "N m"),

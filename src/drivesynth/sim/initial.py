@@ -15,9 +15,9 @@ import math
 
 import numpy as np
 
-from ..errors import InputError
-from ..models.detailed import layout as L
-from ..models.detailed.params import overall_ratios, springs_table
+from drivesynth.base.errors import InputError
+from drivesynth.models.detailed import layout as L
+from drivesynth.models.detailed.params import overall_ratios, springs_table
 
 _CLUTCH = {"open": L.CLUTCH_OPEN, "slip": L.CLUTCH_SLIP, "close": L.CLUTCH_CLOSE}
 
@@ -47,9 +47,9 @@ def _susp_inverse(veh, torque):
 
 def initial_state(veh, P, scen, u0):
     """Return (x[NX], mode[NM], mem[NMEM]) for scenario ``scen`` with inputs ``u0`` at t = 0."""
-    from ..models.detailed.crankshaft import t_fric
-    from ..models.detailed.body import t_air, t_roll, t_slope
-    from ..models.detailed.wheel import t_brake_applied
+    from drivesynth.models.detailed.crankshaft import t_fric
+    from drivesynth.models.detailed.body import t_air, t_roll, t_slope
+    from drivesynth.models.detailed.wheel import t_brake_applied
 
     ini = scen.initial
     gear = int(ini.gear)
@@ -85,7 +85,7 @@ def initial_state(veh, P, scen, u0):
     rigid = [clutch == L.CLUTCH_CLOSE, True, gear != 0, True, True]
     fixed = [0.0] * 5
     if clutch == L.CLUTCH_SLIP:
-        from ..models.detailed.clutch import mu_d
+        from drivesynth.models.detailed.clutch import mu_d
         dw = w[0] - w[1]
         if dw == 0.0:
             raise InputError("initial.clutch: 'slip' needs omega_e different from the clutch plate speed; "

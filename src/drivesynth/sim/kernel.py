@@ -21,12 +21,11 @@
 import numpy as np
 import scipy.integrate
 
-from ..models.detailed import layout as L
-from ..models.detailed._jit import njit, njit_inline
-from ..models.detailed.clutch import t_clutch_max
-from ..models.detailed.hybrid import (INF, apply_guard, cascade, freeze, guard_rate, guard_values,
-                                      repair_segments, sample_update)
-from ..models.detailed.rhs import rhs
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit, njit_inline
+from drivesynth.models.detailed.clutch import t_clutch_max
+from drivesynth.models.detailed.hybrid import INF, apply_guard, cascade, freeze, guard_rate, guard_values, repair_segments, sample_update
+from drivesynth.models.detailed.rhs import rhs
 
 _RK = scipy.integrate.RK45
 RK_C = np.ascontiguousarray(_RK.C, dtype=np.float64)

@@ -3,7 +3,7 @@
 Two layers:
 
 * :func:`run_events`, a generic driver for any hybrid model given as an
-  :class:`EventModel` (flow, guards, transitions, sample-time update, the
+  :class:`~drivesynth.models.automaton.HybridAutomaton` (flow, guards, transitions, sample-time update, the
   guard-to-FSM map and the measurement): it integrates sample by sample with
   ``solve_ivp`` (scipy's own event location, ``events=`` with direction -1,
   terminal), restarts at every event and every sample, records the outputs on
@@ -25,118 +25,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..models.detailed import layout as L
-from ..models.detailed import hybrid as H
-from ..models.detailed._jit import njit
-from ..models.detailed.rhs import rhs
-from . import kernel as K
+from drivesynth.models.detailed import layout as L
+from drivesynth.models.automaton import GUARD_INACTIVE
+from drivesynth.models.detailed.automaton import DETAILED
+from drivesynth.sim import kernel as K
 
 REF_RTOL = 1e-10
 REF_ATOL_FACTOR = 1e-4
-GUARD_INACTIVE = 1e299   # a guard value at or above this is "inactive" (INF)
-
-
-@njit
-def _rhs(x, u, mode, mem, P):
-    dx = np.empty(L.NX)
-    rhs(x, u, mode, mem, P, dx)
-    return dx
-
-
-@njit
-def _guards(x, u, mode, mem, P):
-    g = np.empty(L.NG)
-    H.guard_values(x, u, mode, mem, P, g)
-    return g
-
-
-@njit
-def _apply(slot, t, x, u, mode, mem, P, ev, cnt):
-    H.apply_guard(slot, t, x, u, mode, mem, P, ev, cnt)
-    g = np.empty(L.NG)
-    H.cascade(t, x, u, mode, mem, P, g, ev, cnt)
-
-
-@njit
-def _freeze(fsm, mode, mem, cnt):
-    H.freeze(fsm, mode, mem, cnt)
-
-
-@njit
-def _sample_update(t, x, u, mode, mem, P, ev, cnt):
-    H.repair_segments(x, mode, P, cnt)
-    g = np.empty(L.NG)
-    H.sample_update(t, x, u, mode, mem, P, g, ev, cnt)
-
-
-class EventModel:
-    """What :func:`run_events` needs to know about a hybrid model.
-
-    Subclass and override; every method works in place on ``x`` (continuous
-    state incl. accumulators), ``mode`` (int64 discrete state), ``mem`` (FSM
-    memory), with ``u`` the inputs held over the sample (``u[L.U_TE]`` is the
-    engine torque a controller commands) and ``P`` the model's parameters.
-
-    * ``rhs(x, u, mode, mem, P) -> dx``
-    * ``guards(x, u, mode, mem, P) -> g``: one value per slot, >= 0 while the
-      mode is valid, ``>= GUARD_INACTIVE`` when the slot is inactive;
-    * ``apply(slot, t, x, u, mode, mem, P, ev, cnt)``: take the transition of
-      ``slot`` (and any cascade), log it in ``ev`` / ``cnt``;
-    * ``freeze(fsm, mode, mem, cnt)``: stop locating the guards of a chattering FSM;
-    * ``sample_update(t, x, u, mode, mem, P, ev, cnt)``: input-driven transitions
-      at a sample instant;
-    * ``guard_fsm``: the FSM id of each guard slot (for the freeze policy);
-    * ``measure(x, noise, quant) -> y``: the measurements a controller sees.
-    """
-
-    guard_fsm: tuple = ()
-
-    def rhs(self, x, u, mode, mem, P):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def guards(self, x, u, mode, mem, P):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def apply(self, slot, t, x, u, mode, mem, P, ev, cnt):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def freeze(self, fsm, mode, mem, cnt):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def sample_update(self, t, x, u, mode, mem, P, ev, cnt):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def measure(self, x, noise, quant):  # pragma: no cover - interface
-        raise NotImplementedError
-
-
-class _DetailedEvents(EventModel):
-    """H_M as seen by the driver: the compiled kernel's own flow, guards and transitions."""
-
-    guard_fsm = L.GUARD_FSM
-
-    def rhs(self, x, u, mode, mem, P):
-        return _rhs(x, u, mode, mem, P)
-
-    def guards(self, x, u, mode, mem, P):
-        return _guards(x, u, mode, mem, P)
-
-    def apply(self, slot, t, x, u, mode, mem, P, ev, cnt):
-        _apply(slot, t, x, u, mode, mem, P, ev, cnt)
-
-    def freeze(self, fsm, mode, mem, cnt):
-        _freeze(fsm, mode, mem, cnt)
-
-    def sample_update(self, t, x, u, mode, mem, P, ev, cnt):
-        _sample_update(t, x, u, mode, mem, P, ev, cnt)
-
-    def measure(self, x, noise, quant):
-        from .simulate import _measure
-
-        return _measure(x, noise, quant)
-
-
-DETAILED = _DetailedEvents()
 
 
 def _make_event(model, slot, u, mode, mem, P):
@@ -166,7 +61,7 @@ def run_events(run, model, controller, ref, y_noise, y_quant, delay, *, rtol, at
 
     record(0.0, x.copy(), run.u_sched[0])
     if controller is not None:
-        from .controllers import SampledController
+        from drivesynth.sim.controllers import SampledController
 
         sc = SampledController(controller, delay, run.u_sched[0, L.U_TE])
         run.u_cmd = np.zeros(run.n)

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..models.detailed import layout as L
-from .derived import DERIVED
+from drivesynth.base.errors import InputError
+from drivesynth.base.io import atomic_write
+from drivesynth.models.detailed import layout as L
+from drivesynth.sim.derived import DERIVED
 
 FSM_COLUMNS = L.FSM_NAMES
 
@@ -138,7 +137,7 @@ class SimulationResult:
     # -- export --------------------------------------------------------------
     def to_csv(self, path):
         df = self.to_dataframe()
-        _atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+        _write_out(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
 
     def to_mat(self, path):
         import scipy.io
@@ -148,7 +147,7 @@ class SimulationResult:
             data[n] = np.asarray(a)
         data["events"] = self.events
         data["units"] = np.array([f"{n}[{un}]" for n, un, _ in self.columns()], dtype=object)
-        _atomic_write(path, lambda p: scipy.io.savemat(p, data, do_compression=True), suffix=".mat")
+        _write_out(path, lambda p: scipy.io.savemat(p, data, do_compression=True), suffix=".mat")
 
     def events_to_csv(self, path):
         import pandas as pd
@@ -156,7 +155,7 @@ class SimulationResult:
         rows = self.events_table()
         df = pd.DataFrame(rows, columns=["time", "fsm", "from", "to", "from_id", "to_id", "value"])
         df = df.rename(columns={"time": "time[s]", "value": "value"})
-        _atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.12g"))
+        _write_out(path, lambda p: df.to_csv(p, index=False, float_format="%.12g"))
 
     def summary(self) -> dict:
         return {
@@ -169,19 +168,9 @@ class SimulationResult:
         }
 
 
-def _atomic_write(path, writer, suffix=None):
-    """Write via a temporary file in the same folder, then rename: never a half file."""
+def _write_out(path, writer, suffix=None):
+    """Write an output file atomically (:func:`drivesynth.base.io.atomic_write`); its folder must exist."""
     path = Path(path)
     if not path.parent.exists():
         raise InputError(f"--out {path}: folder {path.parent} does not exist; fix: create it or choose another path")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; a written file follows the umask
-    try:
-        writer(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write(path, writer, suffix=suffix)

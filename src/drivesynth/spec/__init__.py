@@ -1,6 +1,6 @@
 """drivesynth.spec: TOML vehicle and scenario specs, validated with pydantic.
 
-Every problem in a spec raises :class:`drivesynth.errors.SpecError` with a
+Every problem in a spec raises :class:`drivesynth.base.errors.SpecError` with a
 one-line message ``<file>: <dotted.key>: <what is wrong> (got <value>); fix: <how>``.
 
 Public API::
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
 from drivesynth.spec.common import _Raw, read_toml, spec_error
 from drivesynth.spec.requirements import Requirement, Requirements, load_requirements
@@ -60,11 +60,11 @@ def load_any(path: str | os.PathLike[str]):
     """
     data = read_toml(path)
     if "campaign" in data and "engine" not in data and "scenario" not in data:
-        from .campaign import load_campaign
+        from drivesynth.spec.campaign import load_campaign
 
         return load_campaign(path)
     if ("requirement" in data or "requirements" in data) and "engine" not in data and "scenario" not in data:
-        from .requirements import load_requirements
+        from drivesynth.spec.requirements import load_requirements
 
         return load_requirements(path)
     has_engine, has_scenario = "engine" in data, "scenario" in data

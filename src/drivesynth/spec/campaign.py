@@ -17,7 +17,7 @@ A campaign (``verification/campaigns/*.toml``) names
   quantisation and actuator delay.
 
 Validation follows the vehicle and scenario specs: pydantic with unknown keys
-forbidden and one-line :class:`~drivesynth.errors.SpecError` messages
+forbidden and one-line :class:`~drivesynth.base.errors.SpecError` messages
 ``<file>: <dotted.key>: <what> (got <value>); fix: <how>``.  Everything that
 needs another file (the vehicle, the scenario files, gain files, parameter
 names checked against the vehicle spec, gears and speeds against the engine
@@ -39,7 +39,7 @@ from typing import Annotated, Any, Literal, Union
 import numpy as np
 from pydantic import BeforeValidator, Discriminator, Field, PrivateAttr, Tag, model_validator
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 from drivesynth.spec.common import (
     DEFAULT_VEHICLE_REL,
     Int,
@@ -57,7 +57,8 @@ from drivesynth.spec.common import (
     repo_root,
     spec_error,
 )
-from drivesynth.spec.scenario import GearInt, Scenario, _Table, scenario_path
+from drivesynth.spec.plan import GAINS_FORMAT, scenario_dict
+from drivesynth.spec.scenario import GearInt, Scenario, InputTable, scenario_path
 from drivesynth.spec.vehicle import Vehicle, load_vehicle
 
 CAMPAIGNS_REL = Path("verification") / "campaigns"
@@ -84,7 +85,6 @@ CONTROLLER_KINDS = ("open_loop", "damper", "gain_file")
 GAIN_FILE_KEYS = ("A", "B", "C", "D", "dt")
 N_GEARS = 7  # a gear-scheduled gain file stacks one matrix per gear -1..5
 #: The synthesis gain-file format (``drivesynth.synth.gains.FORMAT``; the spec layer does not import synth).
-GAINS_FORMAT = "drivesynth-gains/1"
 #: Gain-file kinds that carry a plan (a schedule of their own): a campaign replays them with ``plan =``.
 PLAN_KINDS = ("shift", "launch")
 
@@ -543,7 +543,6 @@ class Campaign(SpecDocument):
                     raise spec_error(file, f"{key}.plan", f"is a {what} gain file, not a plan", entry.plan,
                                      "give a shift or launch gain file (drivesynth design shift | launch)")
                 # the replay scenario is the plan's own schedule (the synthesis layer owns its format)
-                from ..synth.trajopt import scenario_dict
 
                 try:
                     sd = scenario_dict(g, name=f"plan_{g['name']}")
@@ -617,7 +616,7 @@ class Campaign(SpecDocument):
         # operating points
         for name in sw.scenarios:
             scen = self._scenario_specs[name]
-            gear_table = isinstance(scen.inputs.gear, _Table)
+            gear_table = isinstance(scen.inputs.gear, InputTable)
             for j, (g, v) in enumerate(sw.operating_points()):
                 key = f"{pre}.points[{j}]" if sw.points is not None else f"{pre}.gears"
                 if name in self._plans and (g is not None or v is not None):

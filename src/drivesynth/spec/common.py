@@ -1,7 +1,7 @@
 """Shared machinery for the TOML spec loaders.
 
 Everything a user can get wrong in a spec file ends up as one
-:class:`drivesynth.errors.SpecError` whose message is a single line::
+:class:`drivesynth.base.errors.SpecError` whose message is a single line::
 
     <file>: <dotted.key>: <what is wrong> (got <value>); fix: <how to fix>
 
@@ -42,7 +42,7 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
-from drivesynth.errors import SpecError
+from drivesynth.base.errors import SpecError
 
 # --------------------------------------------------------------------------
 # Scalar types. Strict: no str -> number coercion, bools are not numbers,

@@ -119,7 +119,7 @@ class Initial(SpecModel):
 # --------------------------------------------------------------------------
 
 
-class _Table(SpecModel):
+class InputTable(SpecModel):
     t: Annotated[tuple[NonNeg, ...], list_check(min_n=1, increasing=True)] = Field(
         description="the table times in s (strictly increasing, from t >= 0)"
     )
@@ -128,32 +128,32 @@ class _Table(SpecModel):
     )
 
     @model_validator(mode="after")
-    def _same_len(self) -> _Table:
+    def _same_len(self) -> InputTable:
         require_same_length(self, "value", "t", "give one value per time in t")
         return self
 
 
-class TeTable(_Table):
+class TeTable(InputTable):
     value: tuple[Num, ...] = Field(description="the engine torque values in N m")
 
 
-class PClutchTable(_Table):
+class PClutchTable(InputTable):
     value: tuple[NonNeg, ...] = Field(description="the clutch pressure values in Pa (>= 0)")
 
 
-class SlopeTable(_Table):
+class SlopeTable(InputTable):
     value: tuple[SlopeNum, ...] = Field(description="the road slope values in percent (-30 to 30)")
 
 
-class TBrakeTable(_Table):
+class TBrakeTable(InputTable):
     value: tuple[NonNeg, ...] = Field(description="the brake torque values in N m (>= 0)")
 
 
-class TEngineTable(_Table):
+class TEngineTable(InputTable):
     value: tuple[TempNum, ...] = Field(description="the engine temperature values in degC (-40 to 150)")
 
 
-class GearTable(_Table):
+class GearTable(InputTable):
     value: tuple[GearInt, ...] = Field(description="the gear lever positions (integers -1..5)")
     interp: Literal["step"] = Field(
         default="step", description='the interpolation; gear changes are discrete, only "step" is allowed'
@@ -161,10 +161,10 @@ class GearTable(_Table):
 
 
 def _is_table(v: Any) -> str:
-    return "<table>" if isinstance(v, (dict, _Table)) else "<number>"
+    return "<table>" if isinstance(v, (dict, InputTable)) else "<number>"
 
 
-def _signal(number_type: Any, table: type[_Table]) -> Any:
+def _signal(number_type: Any, table: type[InputTable]) -> Any:
     return Annotated[
         Union[Annotated[number_type, Tag("<number>")], Annotated[table, Tag("<table>")]],
         Discriminator(_is_table),
@@ -206,7 +206,7 @@ class Plant(SpecModel):
 # --------------------------------------------------------------------------
 
 
-def sample_signal(sig: float | int | _Table, t: np.ndarray, tol: float = 0.0) -> np.ndarray:
+def sample_signal(sig: float | int | InputTable, t: np.ndarray, tol: float = 0.0) -> np.ndarray:
     """Evaluate one input at the times ``t``.
 
     Constant before the first and after the last table point. ``"linear"``:
@@ -215,7 +215,7 @@ def sample_signal(sig: float | int | _Table, t: np.ndarray, tol: float = 0.0) ->
     landing a rounding error before it).
     """
     t = np.asarray(t, dtype=float)
-    if not isinstance(sig, _Table):
+    if not isinstance(sig, InputTable):
         return np.full(t.shape, sig, dtype=float)
     tt = np.asarray(sig.t, dtype=float)
     vv = np.asarray(sig.value, dtype=float)

@@ -1,9 +1,8 @@
 """drivesynth.synth: controller synthesis on H_m (LQR + Kalman, MPC, trajectory optimisation).
 
-Gain files (the shared on-disk format) live in :mod:`drivesynth.synth.gains`;
-``load_controller(path, veh=None)`` turns one into a controller for ``simulate()``.
+* :mod:`~drivesynth.synth.gains`: the gain-file format every design writes and the library reads;
+* :mod:`~drivesynth.synth.registry`: the design kinds (designer, settings, controller loader),
+  ``load_controller(path, veh=None)`` and ``run_design(kind, ...)``;
+* :mod:`~drivesynth.synth.common`: the design pieces the kinds share;
+* :mod:`~drivesynth.synth.lqr`, :mod:`~drivesynth.synth.mpc`, :mod:`~drivesynth.synth.trajopt`: the kinds.
 """
-
-from drivesynth.synth.gains import load_controller, read_gain_file, write_gain_file
-
-__all__ = ["load_controller", "read_gain_file", "write_gain_file"]

@@ -11,9 +11,8 @@ A gain file ``controllers/gains/<name>.json`` is a JSON object::
 floats as ``repr``, a final newline, nothing time-dependent, atomically via a
 temporary file and ``os.replace``), so the same inputs give a byte-identical
 file. :func:`read_gain_file` reads one back (one-line :class:`InputError` for a
-missing or malformed file) and :func:`load_controller` turns it into a
-controller object for :func:`drivesynth.sim.simulate.simulate`, dispatching on
-``kind``.
+missing or malformed file); :func:`drivesynth.synth.registry.load_controller`
+turns it into a controller object, dispatching on ``kind``.
 """
 
 from __future__ import annotations
@@ -21,17 +20,16 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-from pydantic import Field
 
-from drivesynth.errors import InputError
-from drivesynth.spec.common import Num, Pos, SpecModel
+from drivesynth.base.errors import InputError
+from drivesynth.spec.plan import GAINS_FORMAT
+from drivesynth.base.io import atomic_write_text
 
-FORMAT = "drivesynth-gains/1"
+FORMAT = GAINS_FORMAT
 KINDS = ("lqr", "mpc", "shift", "launch")
 _REQUIRED = ("format", "kind", "name", "vehicle", "settings", "dt")
 
@@ -77,25 +75,8 @@ def write_gain_file(path: str | os.PathLike[str], content: dict[str, Any]) -> Pa
 
 
 def write_text_file(path: str | os.PathLike[str], text: str) -> Path:
-    """Atomic write of a generated text file (a gain file, the C header): temporary file in the same
-    folder, then ``os.replace``; the file gets the usual permissions (0666 minus the umask)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return p
+    """Atomic write of a generated text file (a gain file, the C header), creating its folder."""
+    return atomic_write_text(path, text, make_parents=True)
 
 
 def read_gain_file(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -155,44 +136,14 @@ def vehicle_block(veh: Any) -> dict[str, str]:
     return {"name": veh.meta.name, "spec_hash": veh.spec_hash}
 
 
-def load_controller(path: str | os.PathLike[str] | dict[str, Any], veh: Any = None) -> Any:
-    """A controller object for ``simulate()`` from a gain file (or its already-read content).
-
-    Dispatches on ``kind``: lqr -> :func:`drivesynth.synth.lqr.controller_from_gains`,
-    mpc -> :func:`drivesynth.synth.mpc.controller_from_gains`, shift / launch ->
-    :func:`drivesynth.synth.trajopt.controller_from_gains`. With ``veh`` the
-    vehicle spec hash is checked.
-    """
-    data = path if isinstance(path, dict) else read_gain_file(path)
-    check_vehicle(data, veh, "gain file" if isinstance(path, dict) else str(path))
-    kind = data["kind"]
-    if kind == "lqr":
-        from drivesynth.synth import lqr as mod
-    elif kind == "mpc":
-        from drivesynth.synth import mpc as mod  # type: ignore[no-redef]
-    else:
-        from drivesynth.synth import trajopt as mod  # type: ignore[no-redef]
-    return mod.controller_from_gains(data)
-
-
 __all__ = [
     "FORMAT",
     "KINDS",
     "check_vehicle",
     "dumps",
-    "load_controller",
     "read_gain_file",
     "to_jsonable",
     "vehicle_block",
     "write_gain_file",
     "write_text_file",
 ]
-
-
-class TipOutReserveSettings(SpecModel):
-    """The tip-out torque reserve of a ``[limits]`` table (LQR and MPC settings alike; see
-    :func:`drivesynth.sim.controllers.tip_out_reserve`)."""
-
-    tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
-        default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
-    tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")

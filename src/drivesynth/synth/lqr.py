@@ -83,10 +83,10 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, Field, model_validator
 
-from drivesynth.errors import InputError
+from drivesynth.base.errors import InputError
 from drivesynth.sim.controllers import LinearController, tip_out_reserve_shaping
 from drivesynth.spec.common import Num, Pos, SpecModel, Str, problem, read_toml, repo_root, validate_model
-from drivesynth.synth.gains import TipOutReserveSettings
+from drivesynth.synth.common.settings import TipOutReserveSettings
 
 KIND = "lqr"
 SETTINGS_REL = Path("controllers") / "settings" / "lqr.toml"
@@ -447,7 +447,7 @@ def design(veh, settings=None, rm=None) -> dict:
     """Design the gear-scheduled LQR + Kalman filter for vehicle ``veh``; returns the gain-file content."""
     import control
 
-    from drivesynth.models.reduced import reduce
+    from drivesynth.reduction import reduce
     from drivesynth.synth.gains import FORMAT, vehicle_block
 
     st = _as_settings(settings)
@@ -575,7 +575,7 @@ def prime(ctrl, veh, scen):
     from drivesynth.models.detailed import layout as L
     from drivesynth.models.detailed.params import build_params
     from drivesynth.sim.initial import initial_state
-    from drivesynth.sim.simulate import input_schedule
+    from drivesynth.sim.context import input_schedule
 
     u = input_schedule(scen)
     x, _, _ = initial_state(veh, build_params(veh), scen, u[0])

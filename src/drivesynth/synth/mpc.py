@@ -137,10 +137,11 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from pydantic import Field, model_validator
 
-from drivesynth.errors import InputError, SpecError
+from drivesynth.base.errors import InputError, SpecError
+from drivesynth.spec.plan import GAINS_FORMAT
 from drivesynth.sim.controllers import tip_out_reserve_shaping
 from drivesynth.spec.common import Int, NonNeg, Num, Pos, SpecModel, problem, read_toml, repo_root, validate_model
-from drivesynth.synth.gains import TipOutReserveSettings
+from drivesynth.synth.common.settings import TipOutReserveSettings
 
 KIND = "mpc"
 DEFAULT_SETTINGS_REL = Path("controllers") / "settings" / "mpc.toml"
@@ -349,7 +350,7 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
     """The MPC gain-file content for vehicle ``veh``: per-gear discrete H_m, Kalman gain, limits, settings."""
     from drivesynth.models.detailed.crankshaft import t_fric_py
     from drivesynth.models.detailed.params import build_params
-    from drivesynth.models.reduced import reduce
+    from drivesynth.reduction import reduce
     from drivesynth.models.reduced.reduction import a_matrix
 
     if not isinstance(settings, MPCSettings):
@@ -400,7 +401,7 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
     from drivesynth.synth.gains import vehicle_block
 
     return {
-        "format": "drivesynth-gains/1", "kind": KIND, "name": name,
+        "format": GAINS_FORMAT, "kind": KIND, "name": name,
         "vehicle": vehicle_block(veh), "settings": s.model_dump(mode="json"), "dt": dt,
         "model": {"source": "H_m (drivesynth.models.reduced.reduce)", "T_offset": rm.T_offset, "b_e": rm.b_e,
                   "B_p": rm.B_p, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq, "b_v_eq": rm.b_v_eq, "T_roll": rm.T_roll,

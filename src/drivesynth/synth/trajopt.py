@@ -91,10 +91,10 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..errors import InputError
-from ..spec.common import Int, Num, Pos, SpecDocument, SpecModel, Str, problem, read_toml, repo_root
+from drivesynth.base.errors import InputError
+from drivesynth.spec.plan import GAINS_FORMAT, scenario_dict, scenario_from_gains, scenario_toml  # noqa: F401 - re-exported
+from drivesynth.spec.common import Int, Num, Pos, SpecDocument, SpecModel, Str, problem, read_toml, repo_root
 
-FORMAT = "drivesynth-gains/1"
 SETTINGS_REL = Path("controllers") / "settings"
 DT_TOL = 1e-9
 SNAP_TOL = 1e-3     # samples: a phase of 5.00001 samples (the solver's tolerance) is 5 samples
@@ -258,7 +258,7 @@ def _settings_path(kind: str, path) -> Path:
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            from ..errors import SpecError
+            from drivesynth.base.errors import SpecError
 
             raise SpecError(f"{p}: (file): settings file not found; fix: check the path or use the default "
                             f"controllers/settings/{kind}.toml")
@@ -349,7 +349,7 @@ def design_vehicle(veh, settings):
 
 
 def hm_numbers(veh, rm=None) -> HmNumbers:
-    from ..models.reduced import reduce
+    from drivesynth.reduction import reduce
 
     rm = reduce(veh) if rm is None else rm
     return HmNumbers(
@@ -939,7 +939,7 @@ class _Optimizer:
         warm-started from the previous solution when there is one (``warm=None``) or as asked."""
         cond = self.settings.condition if condition is None else condition
         if isinstance(cond, dict):          # changed keys of the settings' [condition]
-            from ..spec.common import validate_model
+            from drivesynth.spec.common import validate_model
 
             data = self.settings.condition.model_dump(mode="json")
             data.update(cond)
@@ -1400,7 +1400,7 @@ def _content(opt: _Optimizer, sol: Solution, kind: str) -> dict:
            "H_m's, the clutch torque the engine feels (T_e - T_fric(omega_e, t_engine) - J_e domega_e/dt, with "
            "the engine's friction map and measured temperature) over cap_d P, low-passed with clutch_adapt_tau")
     content = {
-        "format": FORMAT, "kind": kind, "name": s.design.name,
+        "format": GAINS_FORMAT, "kind": kind, "name": s.design.name,
         "vehicle": {"name": opt.veh.meta.name, "spec_hash": opt.veh.spec_hash},
         "settings": s.model_dump(mode="json"),
         "dt": _f(dt),
@@ -1613,67 +1613,13 @@ class FeedforwardOnly(TrajectoryController):
         self.adapt_tau = 0.0
 
 
-def scenario_dict(data: dict, name: str | None = None, description: str | None = None) -> dict:
-    """The replay scenario of a plan as a TOML-shaped dict (T_e = the feedforward; P_clutch and the gear lever
-    from the plan; the controller, if any, commands T_e instead)."""
-    sc = data["schedule"]
-    kind = data["kind"]
-    nm = name or f"trajopt_{data['name']}"
-    if description is None:
-        ph = ", ".join(f"{p['name']} {p['t0']:.2f}-{p['t1']:.2f} s" for p in data["plan"]["phases"])
-        description = f"replay of the {kind} plan '{data['name']}' ({data['variant']}): {ph}"
-    dt = float(data["dt"])
-    te = sc["T_e"]
-    return {
-        "scenario": {"name": nm, "description": description, "duration": sc["duration"], "dt": dt,
-                     "output_dt": dt / 10.0},
-        "initial": dict(sc["initial"]),
-        "inputs": {"T_e": {"t": list(te["t"]), "value": list(te["value"]), "interp": "step"},
-                   "P_clutch": {"t": list(sc["P_clutch"]["t"]), "value": list(sc["P_clutch"]["value"]), "interp": "step"},
-                   "gear": {"t": list(sc["gear"]["t"]), "value": list(sc["gear"]["value"]), "interp": "step"},
-                   "slope": sc["slope"], "T_brake": sc.get("T_brake", 0.0), "t_engine": sc["t_engine"]},
-    }
-
-
-def scenario_from_gains(data: dict, name: str | None = None):
-    """The replay scenario (a validated Scenario) of a shift / launch gain file."""
-    from ..spec.scenario import Scenario
-
-    return Scenario.from_dict(scenario_dict(data, name), source=f"<trajopt {data['name']}>")
-
-
-def scenario_toml(data: dict, name: str | None = None) -> str:
-    """The replay scenario as TOML text (for specs/scenarios/trajopt_*.toml)."""
-    d = scenario_dict(data, name)
-
-    def val(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-
-    lines = [f"# Generated from controllers/gains/{data['name']}.json by drivesynth.synth.trajopt.scenario_toml;",
-             "# T_e is the plan's feedforward (a controller from the gain file commands T_e instead).", ""]
-    for sec in ("scenario", "initial", "inputs"):
-        lines.append(f"[{sec}]")
-        for k, v in d[sec].items():
-            lines.append(f"{k} = {val(v)}")
-        lines.append("")
-    return "\n".join(lines)
-
-
 # =====================================================================================
 # Replay checks (item 6)
 # =====================================================================================
 
 
 def _filtered_jerk(t, a):
-    from ..verify.indices import lowpass_zero_phase
+    from drivesynth.base.signal import lowpass_zero_phase
 
     fs = 1.0 / (t[1] - t[0])
     af = lowpass_zero_phase(a, fs, 10.0)
@@ -1690,8 +1636,8 @@ def replay_check(veh, data: dict, *, model="Hm", controller: str = "tracking", r
     10 Hz, zero phase) and the raw peak jerk over the manoeuvre, the torque range used against the
     bounds, the lowest engine speed, lock-up, the backlash crossings (H_M).
     """
-    from ..models.detailed import layout as L
-    from ..sim.simulate import simulate
+    from drivesynth.models.detailed import layout as L
+    from drivesynth.reduction import simulate
 
     scen = scenario_from_gains(data)
     ctrl = None
@@ -1788,47 +1734,3 @@ def benchmark_times(veh, settings: ShiftSettings | None = None, *, repeats: int 
             "solver": settings.solver.name, "hessian": settings.solver.hessian,
             "intervals_per_phase": settings.grid.intervals, "substeps": settings.grid.substeps,
             "phases": len(opt.phases)}
-
-
-# =====================================================================================
-# Design scripts (controllers/design_shift.py, controllers/design_launch.py)
-# =====================================================================================
-
-
-def script_main(kind: str, argv=None) -> int:
-    """``controllers/design_<kind>.py``: ``drivesynth design <kind>`` plus ``--scenario FILE``, which also
-    writes the replay scenario (TOML) of the new gain file, e.g. specs/scenarios/trajopt_shift_2_3.toml."""
-    import argparse
-    import sys
-
-    from .cli import default_out, main
-
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = argparse.ArgumentParser(add_help=False)
-    ap.add_argument("--scenario")
-    ap.add_argument("--out")
-    known, _ = ap.parse_known_args(argv)
-    rest = list(argv)
-    if known.scenario is not None:
-        i = rest.index("--scenario") if "--scenario" in rest else None
-        if i is not None:
-            del rest[i:i + 2]
-        else:
-            rest = [a for a in rest if not a.startswith("--scenario=")]
-        sp = Path(known.scenario)
-        if sp.suffix.lower() != ".toml" or not sp.parent.exists():
-            print(f"drivesynth: error: --scenario {sp}: give a .toml file in an existing folder", file=sys.stderr)
-            return 2
-    code = main(["design", kind, *rest])
-    if code != 0 or known.scenario is None:
-        return code
-    from .gains import read_gain_file, write_text_file
-
-    out = Path(known.out) if known.out is not None else default_out(kind)
-    data = read_gain_file(out)
-    write_text_file(sp, scenario_toml(data, name=sp.stem))
-    try:
-        print(f"  wrote {sp}")
-    except BrokenPipeError:
-        pass
-    return 0

@@ -47,7 +47,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..models.detailed import layout as L
+from drivesynth.models.detailed import layout as L
 
 #: Hysteresis band of the quasi-static torque sign, N m at the semi-axle.
 #: 5 N m at the wheels is 0.7 N m at the crankshaft in 2nd gear, far below

@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, SpecError
-from ..spec.campaign import INPUT_PARAMETERS, Campaign, Factor, GainFile, nominal_value, scale_value
-from ..spec.scenario import Scenario, _Table
-from .backlash import BACKLASH_KEYS
-from .manoeuvre import MANOEUVRE_INDEX_KEYS
+from drivesynth.base.errors import InputError, SpecError
+from drivesynth.spec.campaign import INPUT_PARAMETERS, Campaign, Factor, GainFile, nominal_value, scale_value
+from drivesynth.spec.scenario import Scenario, InputTable
+from drivesynth.verify.backlash import BACKLASH_KEYS
+from drivesynth.verify.manoeuvre import MANOEUVRE_INDEX_KEYS
 
 #: Event detection from the scenario's inputs (when a scenario gives no events):
 #: a T_e table segment changing by at least this much (N m) ...
@@ -149,7 +149,7 @@ def demand_events(scen: Scenario) -> tuple[float, ...]:
     ev: list[float] = []
     for name, min_step in (("T_e", EVENT_MIN_TE_STEP), ("T_brake", EVENT_MIN_BRAKE_STEP)):
         sig = getattr(scen.inputs, name)
-        if not isinstance(sig, _Table):
+        if not isinstance(sig, InputTable):
             continue
         t, v = list(sig.t), list(sig.value)
         if sig.interp == "step":
@@ -250,7 +250,7 @@ def _check_params(veh, params: dict, file: str, where: str) -> None:
 
 def build_controller(spec: dict, veh, gear: int, dt: float):
     """The simulator controller of a campaign controller spec (None for open loop)."""
-    from ..sim.controllers import LinearController, speed_difference_damper
+    from drivesynth.sim.controllers import LinearController, speed_difference_damper
 
     kind = spec["kind"]
     if kind == "open_loop":
@@ -264,7 +264,7 @@ def build_controller(spec: dict, veh, gear: int, dt: float):
         g = spec["gains"]
         if "format" in g:        # a design's gain file: the synthesis builds its controller
             try:
-                from ..synth.gains import load_controller
+                from drivesynth.synth.registry import load_controller
                 return load_controller(g)
             except ImportError as exc:
                 raise InputError(f"{spec['file']}: a {g.get('kind')} gain file needs {exc.name}, which is not "
@@ -305,11 +305,11 @@ def _nanmin(vals):
 
 def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     """Simulate one case on H_M and compute its row (deterministic in ``case`` and ``ctx``)."""
-    from ..models.detailed.params import build_params
-    from ..sim.simulate import simulate
-    from .backlash import backlash_report
-    from .indices import trace_indices
-    from .manoeuvre import manoeuvre_indices
+    from drivesynth.models.detailed.params import build_params
+    from drivesynth.sim.simulate import simulate
+    from drivesynth.verify.backlash import backlash_report
+    from drivesynth.verify.indices import trace_indices
+    from drivesynth.verify.manoeuvre import manoeuvre_indices
 
     base = ctx.scenarios[case.scenario]
     scen = modified_scenario(base, case.gear, case.speed_kmh, case.params,
@@ -455,7 +455,7 @@ def case_from_row(row: dict, ctx: Context) -> Case:
     events = tuple(json.loads(ev) if isinstance(ev, str) else ev)
     scen = ctx.scenarios[row["scenario"]]
     # setting a scenario's own gear or speed again leaves it unchanged; a gear table is never overridden
-    gear = None if isinstance(scen.inputs.gear, _Table) else int(float(row["gear"]))
+    gear = None if isinstance(scen.inputs.gear, InputTable) else int(float(row["gear"]))
     speed = num(row["speed_kmh"])
     sens = {k: float(row[k]) for k in ("noise_omega_e", "noise_omega_vehicle", "quant_omega_e",
                                       "quant_omega_vehicle")}
@@ -469,7 +469,7 @@ def case_from_row(row: dict, ctx: Context) -> Case:
 
 def replay_case(campaign: Campaign | str, ident: str | int, keep: bool = True) -> CaseRun:
     """Run one case of a campaign alone: ``replay_case("verification/campaigns/ci.toml", "tips.0003.damper")``."""
-    from ..spec.campaign import campaign_path, load_campaign
+    from drivesynth.spec.campaign import campaign_path, load_campaign
 
     if not isinstance(campaign, Campaign):
         campaign = load_campaign(campaign_path(campaign))

@@ -41,7 +41,7 @@ import math
 
 import numpy as np
 
-from ..models.detailed import layout as L
+from drivesynth.models.detailed import layout as L
 
 #: the judged / plotted indices, then the window they were taken over
 MANOEUVRE_INDEX_KEYS = ("manoeuvre_time", "lockup", "manoeuvre_peak_jerk", "manoeuvre_impact_speed",
@@ -84,7 +84,7 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
 def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | None = None) -> dict[str, float]:
     """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result; ``idle``: the
     engine's idle speed in rad/s (for ``omega_e_min_idle``; NaN without it)."""
-    from .indices import lowpass_zero_phase
+    from drivesynth.verify.indices import lowpass_zero_phase
 
     out = {k: math.nan for k in MANOEUVRE_KEYS}
     t0 = manoeuvre_start(scen, plan_start)

@@ -21,19 +21,20 @@ import io
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import InputError
-from ..spec.campaign import Campaign, campaign_path, load_campaign
-from ..spec.requirements import Requirements, load_requirements
-from .cases import EVENT_AGG_KEYS, META_KEYS, PARAM_PREFIX, PER_EVENT_KEYS, SIM_KEYS, TRACE_KEYS, Context, expand
-from .backlash import BACKLASH_KEYS
-from .manoeuvre import MANOEUVRE_KEYS
-from .sweep import default_workers, run_cases
-from .verdicts import check_requirements, evaluate_all, index_statistics
+from drivesynth.base.errors import InputError
+from drivesynth.base.io import atomic_write_text
+from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
+from drivesynth.spec.requirements import Requirements, load_requirements
+from drivesynth.verify.cases import EVENT_AGG_KEYS, META_KEYS, PARAM_PREFIX, PER_EVENT_KEYS, SIM_KEYS, TRACE_KEYS, Context, expand
+from drivesynth.verify.backlash import BACKLASH_KEYS
+from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS
+from drivesynth.base.parallel import default_workers
+from drivesynth.verify.sweep import run_cases
+from drivesynth.verify.verdicts import check_requirements, evaluate_all, index_statistics
 
 
 @dataclass
@@ -122,24 +123,9 @@ def to_json(obj) -> str:
     return json.dumps(_json_clean(obj), indent=2, allow_nan=False) + "\n"
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` via a temporary file in the same folder and a rename: never a half file."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
 
 def default_out(campaign: Campaign) -> Path:
-    from ..spec.common import repo_root
+    from drivesynth.spec.common import repo_root
 
     root = repo_root() or Path.cwd()
     return root / "reports" / campaign.name
@@ -191,7 +177,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
 
 def _campaign_ref(camp: Campaign) -> str:
     src = Path(camp.source)
-    from ..spec.common import repo_root
+    from drivesynth.spec.common import repo_root
 
     root = repo_root()
     try:
@@ -221,7 +207,7 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     for r in rows:
         statuses[str(r["status"])] = statuses.get(str(r["status"]), 0) + 1
     n_fail = sum(1 for v in verdicts if v["verdict"] == "fail")
-    from .cases import INDEX_KEYS
+    from drivesynth.verify.cases import INDEX_KEYS
 
     return {
         "campaign": {
@@ -244,5 +230,5 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     }
 
 
-__all__ = ["Verification", "atomic_write_text", "columns", "read_indices_csv", "rows_to_csv", "to_json",
+__all__ = ["Verification", "columns", "read_indices_csv", "rows_to_csv", "to_json",
            "verify_campaign"]

@@ -24,24 +24,16 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import os
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..errors import InputError
-from .cases import Case, Context, run_case
+from drivesynth.base.errors import InputError
+from drivesynth.base.parallel import default_workers, start_method
+from drivesynth.verify.cases import Case, Context, run_case
 
 _WORKER_CTX: Context | None = None
-
-
-def default_workers() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover
-        return max(1, os.cpu_count() or 1)
 
 
 def _chunks(seq: Sequence, size: int) -> list[list]:
@@ -136,7 +128,7 @@ def _run_local(cases: list[Case], ctx: Context, workers: int, bar: Progress) -> 
     rows.append(run_case(cases[0], ctx).row)
     bar.update()
     rest = cases[1:]
-    mp = multiprocessing.get_context(_start_method())
+    mp = multiprocessing.get_context(start_method())
     size = _chunk_size(len(rest), workers)
     with ProcessPoolExecutor(max_workers=min(workers, len(rest)), mp_context=mp, initializer=_init_worker,
                              initargs=(ctx,)) as ex:
@@ -145,13 +137,6 @@ def _run_local(cases: list[Case], ctx: Context, workers: int, bar: Progress) -> 
             rows.extend(f.result())
             bar.update(futs[f])
     return rows
-
-
-def _start_method() -> str | None:
-    """"fork" when it is available and safe (no other thread alive), else the platform default."""
-    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
-        return "fork"
-    return "spawn" if "fork" in multiprocessing.get_all_start_methods() else None
 
 
 def _dask():
@@ -195,8 +180,8 @@ def warm_dask(client) -> None:
 
 
 def _warm() -> bool:
-    from ..sim.simulate import simulate
-    from ..spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
+    from drivesynth.sim.simulate import simulate
+    from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 
     simulate(load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd")))
     return True

@@ -17,8 +17,8 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ..spec.requirements import Requirement, Requirements
-from .cases import INDEX_KEYS, PARAM_PREFIX, PER_EVENT_KEYS
+from drivesynth.spec.requirements import Requirement, Requirements
+from drivesynth.verify.cases import INDEX_KEYS, PARAM_PREFIX, PER_EVENT_KEYS
 
 _EVENT_COL = re.compile(r"^e([1-9][0-9]*)\.(.+)$")
 

@@ -12,8 +12,8 @@ The side (Down / Free / Up) is a mode switched at the located contact;
 the relative speed ω_diff - ω_w at contact is logged as the impact speed.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

@@ -14,9 +14,9 @@ torque is continuous through standstill (the paper sets it to 0 at ω = 0).
 
 import math
 
-from . import layout as L
-from ._jit import njit_leaf
-from .wheel import sat
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed.wheel import sat
 
 
 @njit_leaf

@@ -22,10 +22,10 @@ to (1 + band) times its static capacity.  Lock-up merges the two inertias conser
 angular momentum.  P_clutch = 0 -> Open.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
-from .crankshaft import interp1
-from .wheel import sat
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed.crankshaft import interp1
+from drivesynth.models.detailed.wheel import sat
 
 SLIP_EPS = 1e-3  # rad/s: regularisation of sign() while the clutch FSM is frozen by chatter
 

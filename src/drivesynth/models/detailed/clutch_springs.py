@@ -11,8 +11,8 @@ the breakpoints; the segment index is carried as a mode and switched at the
 located crossing.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

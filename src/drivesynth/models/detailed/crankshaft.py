@@ -11,8 +11,8 @@ extended as an odd function (friction opposes motion), and its first point
 
 import numpy as np
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

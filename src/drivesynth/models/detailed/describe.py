@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from . import layout as L
+from drivesynth.models.detailed import layout as L
 
 # states of each FSM that recur once the model has left its initial state:
 # the tire's Start (virgin loading) is left at the first |α_tire| > α_l/2 and

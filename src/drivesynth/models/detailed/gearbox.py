@@ -29,8 +29,8 @@ that jumps gears passes through the states between (2 -> 4 passes 3, 3 -> R
 passes N); N -> gear and gear -> N are one transition.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 

@@ -14,13 +14,13 @@ branch, gearbox) change only here.
 
 import math
 
-from . import layout as L
-from ._jit import njit_inline
-from .clutch import t_clutch_max
-from .clutch_springs import breakpoint
-from .gearbox import ratio
-from .rhs import clutch_torque_locked, kinetic_energy
-from .tire import tire_elastic
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_inline
+from drivesynth.models.detailed.clutch import t_clutch_max
+from drivesynth.models.detailed.clutch_springs import breakpoint
+from drivesynth.models.detailed.gearbox import ratio
+from drivesynth.models.detailed.rhs import clutch_torque_locked, kinetic_energy
+from drivesynth.models.detailed.tire import tire_elastic
 
 INF = 1e300
 CASCADE_TOL = 1e-10

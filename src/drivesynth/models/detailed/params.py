@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from . import layout as L
+from drivesynth.models.detailed import layout as L
 
 V_EPS_DEFAULT = 0.05  # rad/s at the wheel (0.05 km/h): regularisation of Coulomb terms
 

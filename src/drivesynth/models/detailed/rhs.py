@@ -4,17 +4,17 @@ Every torque law lives in its subsystem module; this file only wires them
 together and adds the energy accumulators (x[12:16]).
 """
 
-from . import layout as L
-from ._jit import njit_inline
-from .backlash import t_sma
-from .body import t_air, t_roll, t_slope
-from .clutch import t_clutch_locked, t_clutch_slip
-from .clutch_springs import springs_damping, springs_elastic, t_springs
-from .crankshaft import t_fric
-from .gearbox import ratio
-from .suspension import susp_damping, t_susp
-from .tire import tire_elastic
-from .wheel import t_brake_applied
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_inline
+from drivesynth.models.detailed.backlash import t_sma
+from drivesynth.models.detailed.body import t_air, t_roll, t_slope
+from drivesynth.models.detailed.clutch import t_clutch_locked, t_clutch_slip
+from drivesynth.models.detailed.clutch_springs import springs_damping, springs_elastic, t_springs
+from drivesynth.models.detailed.crankshaft import t_fric
+from drivesynth.models.detailed.gearbox import ratio
+from drivesynth.models.detailed.suspension import susp_damping, t_susp
+from drivesynth.models.detailed.tire import tire_elastic
+from drivesynth.models.detailed.wheel import t_brake_applied
 
 
 @njit_inline

@@ -15,8 +15,8 @@ close with the ω_b term of eq. 10.  The text calls this "8-states" but eq. 9
 and Fig. 12 define three regimes; three are implemented.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

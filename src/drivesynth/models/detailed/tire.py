@@ -21,8 +21,8 @@ for Two/Four, the opposite of the text (One follows Start at α_l/2 with
 labels Start -> One would not change the stiffness at all.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

@@ -7,8 +7,8 @@ T_brake · sat(ω_w / ε) (ε = ``V_EPS``) so that it opposes motion and vanishe
 continuously at standstill instead of driving the wheel backwards.
 """
 
-from . import layout as L
-from ._jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+from drivesynth.base.jit import njit_leaf
 
 
 @njit_leaf

@@ -44,9 +44,9 @@ import math
 
 import numpy as np
 
-from ...sim.reference import EventModel
-from ..detailed import layout as L
-from . import layout as RL
+from drivesynth.models.automaton import HybridAutomaton, measure_speeds
+from drivesynth.models.detailed import layout as L
+from drivesynth.models.reduced import layout as RL
 
 INF = 1e300
 CASCADE_TOL = 1e-10
@@ -84,8 +84,8 @@ class HmParams:
         self.table = None
         if getattr(rm, "friction_model", "line") == "table":
             # diagnostic variant: H_M's T_fric table at the input's t_engine instead of the line
-            from ..detailed.crankshaft import t_fric
-            from ..detailed.params import build_params
+            from drivesynth.models.detailed.crankshaft import t_fric
+            from drivesynth.models.detailed.params import build_params
 
             self.table = build_params(veh)
             self.t_fric = t_fric
@@ -304,7 +304,7 @@ def sample_update(t, x, u, mode, mem, P: HmParams, ev, cnt):
         cnt[2] = 2
 
 
-class ReducedEvents(EventModel):
+class ReducedEvents(HybridAutomaton):
     """H_m as seen by the generic solve_ivp event driver (:func:`drivesynth.sim.reference.run_events`)."""
 
     guard_fsm = (L.M_CLUTCH,)
@@ -328,11 +328,7 @@ class ReducedEvents(EventModel):
         sample_update(t, x, u, mode, mem, P, ev, cnt)
 
     def measure(self, x, noise, quant):
-        y = np.array([x[RL.OMEGA_E], x[RL.OMEGA_V]]) + noise
-        for i in range(2):
-            if quant[i] > 0:
-                y[i] = np.round(y[i] / quant[i]) * quant[i]
-        return y
+        return measure_speeds(x, RL.OMEGA_E, RL.OMEGA_V, noise, quant)
 
 
 REDUCED = ReducedEvents()

@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..detailed.params import build_params, clutch_cap, overall_ratios, springs_characteristic
-from . import layout as RL
+from drivesynth.models.detailed.params import build_params, clutch_cap, overall_ratios, springs_characteristic
+from drivesynth.models.reduced import layout as RL
 
 T_ENGINE_LIN = 110.0        # degC: temperature of the T_fric linearisation (Sec. 4.1)
 N_FIT = 2001                # points of the uniform grids of the least-squares fits
@@ -62,7 +62,7 @@ def friction_line(veh, t_engine: float = T_ENGINE_LIN, n: int = N_FIT):
     continuous L2 fit over the interval.  Returns (b_e, T_offset, info) with
     the rms and largest deviation of the line from the table.
     """
-    from ..detailed.crankshaft import t_fric
+    from drivesynth.models.detailed.crankshaft import t_fric
 
     P = build_params(veh)
     w = np.linspace(veh.engine.idle_speed, veh.engine.max_speed, n)
@@ -105,7 +105,7 @@ def mu_d_constant(veh, n: int = N_FIT) -> float:
     slips from about the idle speed down to zero, which is where the clutch
     of a drive spends its slip time.
     """
-    from ..detailed.clutch import mu_d
+    from drivesynth.models.detailed.clutch import mu_d
 
     P = build_params(veh)
     s = np.linspace(0.0, veh.engine.idle_speed, n)
@@ -211,7 +211,7 @@ class ReducedModel:
         return self.J_e + self.J_clutch_eq
 
     def gear_model(self, gear: int) -> GearModel:
-        from ...errors import InputError
+        from drivesynth.base.errors import InputError
 
         if gear not in self.gears:
             raise InputError(f"gear: {gear} has no closed-clutch linear system; fix: use one of "
@@ -297,15 +297,12 @@ class ReducedModel:
 
 
 # ---------------------------------------------------------------------------
-# reduce()
+# the parameters that follow by formula
 # ---------------------------------------------------------------------------
-
-_CACHE: dict = {}
-
 
 def analytic(veh) -> ReducedModel:
     """Every parameter of H_m that follows from H_M by formula; b_i left at NaN."""
-    from ..detailed.params import V_EPS_DEFAULT
+    from drivesynth.models.detailed.params import V_EPS_DEFAULT
 
     e, c, gb, bo, ti, w = veh.engine, veh.clutch, veh.gearbox, veh.body, veh.tire, veh.wheel
     b_e, t_off, fr_info = friction_line(veh)
@@ -327,48 +324,3 @@ def analytic(veh) -> ReducedModel:
         T_roll=bo.c_roll * bo.M_v * bo.g * ti.R_eff, v_eps=V_EPS_DEFAULT, gears=gears,
         fits={"friction_line": fr_info, "clutch_spring_line": k_info},
     )
-
-
-def reduce(veh, *, b=None, b_method: str = "lsq", cache: bool = True) -> ReducedModel:
-    """H_m for vehicle ``veh`` (Sec. 4): eqs. 29, 32, 37-41 by formula, b_i identified on H_M.
-
-    b: None (identify every gear on H_M, see :mod:`.identify`), a number (the
-    same b_i in every gear) or a dict gear -> b_i (gears missing from it are
-    identified).  b_method: "lsq" (least squares of H_m's step response
-    against H_M's, the default) or "decay" (b_i such that H_m's shuffle has
-    the damping ratio measured on H_M).  The result is cached per vehicle
-    spec hash and method.
-    """
-    from ...errors import InputError
-
-    if b_method not in ("lsq", "decay"):
-        raise InputError(f"b_method: unknown '{b_method}'; fix: use 'lsq' or 'decay'")
-    key = (veh.spec_hash, b_method, None if b is None else repr(b))
-    if cache and key in _CACHE:
-        return _CACHE[key]
-    rm = analytic(veh)
-    given = {}
-    if b is not None:
-        if isinstance(b, dict):
-            given = {int(g): float(v) for g, v in b.items()}
-        else:
-            given = {g: float(b) for g in ALL_GEARS}
-    for g, v in given.items():
-        if g not in rm.gears:
-            raise InputError(f"b: gear {g} does not exist; fix: use gears {ALL_GEARS}")
-        if not (v >= 0.0 and math.isfinite(v)):
-            raise InputError(f"b: gear {g}: {v} is not a damping >= 0; fix: give b_i in N m s/rad")
-        rm.gears[g].b = v
-        rm.gears[g].fit = DampingFit("given", float("nan"), float("nan"), float("nan"), float("nan"),
-                                     float("nan"), float("nan"), float("nan"))
-    todo = [g for g in ALL_GEARS if g not in given]
-    if todo:
-        from .identify import identify_damping
-
-        for g in todo:
-            fit, bval = identify_damping(veh, rm, g, method=b_method)
-            rm.gears[g].b = bval
-            rm.gears[g].fit = fit
-    if cache:
-        _CACHE[key] = rm
-    return rm

@@ -5,7 +5,7 @@
 * ``shuffle``: per gear 1..5, H_m's shuffle mode (eigenvalues of A_i:
   damped frequency f_d, natural frequency f_n, ζ) against the frequency and
   damping ratio of H_M's response to a small torque step in that gear (the
-  experiment of :mod:`.identify`), with the relative frequency error
+  experiment of :mod:`drivesynth.reduction.identify`), with the relative frequency error
   f_d(H_m) / f_d(H_M) − 1;
 * ``scenarios``: per scenario (launch from stop, 2 → 3 shift, tip-out /
   tip-in), time spent in each clutch state, lock-up times, the steady-state
@@ -18,19 +18,20 @@
   differences) from the rest of the reduction;
 * ``targets``: the issue's targets, measured, each with ``met`` true/false.
 
-:func:`plot_comparison` draws one PNG per scenario (H_M and H_m traces over
-each other).  (Plots would sit better in ``drivesynth.report``; they live
-here until that package grows a comparison plot.)
+The figures (H_M and H_m traces over each other) and the comparison folder are drawn by
+:mod:`drivesynth.report.comparison`.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
-from ..detailed import layout as L
+from drivesynth.models.detailed import layout as L
+from drivesynth.reduction import reduce
+from drivesynth.sim.simulate import simulate
+from drivesynth.spec import load_scenario, scenario_path
+
+__all__ = ["SCENARIOS", "TARGETS", "compare", "scenario_metrics", "shuffle_table", "targets"]
 
 SCENARIOS = ("launch_1st", "shift_2_3", "tip_out_tip_in_2nd")
 SETTLE_S = 0.5
@@ -96,10 +97,6 @@ def shuffle_table(rm) -> list:
 
 def compare(veh, rm=None, scenarios=SCENARIOS, keep_results: bool = False) -> dict:
     """Run H_M, H_m and the diagnostic H_m (table friction) on ``scenarios``; see the module docstring."""
-    from ...sim.simulate import simulate
-    from ...spec import load_scenario, scenario_path
-    from .reduction import reduce
-
     rm = reduce(veh) if rm is None else rm
     out = {"vehicle": veh.meta.name, "vehicle_hash": veh.spec_hash, "b_method": rm.gears[1].fit.method
            if rm.gears[1].fit else None, "shuffle": shuffle_table(rm), "scenarios": {}}
@@ -138,67 +135,3 @@ def targets(cmp: dict) -> dict:
         e = cmp["scenarios"]["launch_1st"]["slip_time_rel_error"]
         t["launch_slip_time_within_10pct"] = {"rel_error": e, "met": e is not None and abs(e) <= TARGETS["slip_time_rel"]}
     return t
-
-
-def plot_comparison(hM, hm, path, ht=None, title=None):
-    """Engine speed, vehicle speed, vehicle acceleration and clutch state of H_M and H_m over each other."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
-    runs = [(hM, "H_M", dict(color="C0", lw=1.4)), (hm, "H_m", dict(color="C3", lw=1.1, ls="--"))]
-    if ht is not None:
-        runs.append((ht, "H_m with H_M's T_fric table (diagnostic)", dict(color="C2", lw=0.8, ls=":")))
-    for r, lab, st in runs:
-        ax[0].plot(r.t, r["engine_speed_rpm"], label=lab, **st)
-        ax[1].plot(r.t, r["v_vehicle_kmh"], label=lab, **st)
-        ax[2].plot(r.t, r["a_vehicle"], label=lab, **st)
-        ax[3].step(r.t, r["clutch"], where="post", label=lab, **st)
-    ax[0].plot(hM.t, hM["omega_clutch"] * 30 / np.pi, color="C0", lw=0.6, alpha=0.5, label="H_M clutch plate")
-    ax[0].set_ylabel("engine speed [rpm]")
-    ax[1].set_ylabel("vehicle [km/h]")
-    ax[2].set_ylabel("accel. [m/s²]")
-    ax[3].set_ylabel("clutch")
-    ax[3].set_yticks([0, 1, 2], ["Open", "Slip", "Close"])
-    ax[3].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(loc="best", fontsize=7)
-    fig.suptitle(title or f"H_m vs H_M: {hM.scenario} ({hM.vehicle})")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
-def write_comparison(veh, out_dir, rm=None, scenarios=SCENARIOS) -> dict:
-    """compare() and write ``comparison.json`` and one ``<scenario>.png`` per scenario into ``out_dir`` (atomic)."""
-    from ...sim.result import _atomic_write
-
-    out_dir = Path(out_dir)
-    cmp = compare(veh, rm, scenarios, keep_results=True)
-    results = cmp.pop("_results")
-    files = []
-    for name, (hM, hm, ht) in results.items():
-        p = out_dir / f"{name}.png"
-        _atomic_write(p, lambda tmp, a=hM, b=hm, c=ht: plot_comparison(a, b, tmp, c))
-        files.append(str(p))
-    cmp["files"] = files + [str(out_dir / "comparison.json")]
-    text = json.dumps(cmp, indent=2, default=_json_default)
-
-    def w(tmp):
-        Path(tmp).write_text(text + "\n")
-
-    _atomic_write(out_dir / "comparison.json", w)
-    return cmp
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, complex):
-        return [o.real, o.imag]
-    raise TypeError(type(o).__name__)

@@ -1,4 +1,4 @@
-"""The numba decorators used by every compiled piece of H_M.
+"""The compiled-code cache: the numba decorators used by every compiled piece of H_M and the simulator.
 
 * ``njit_leaf``: small torque laws and table lookups.  ``inline='always'``
   pastes them into their caller at the IR level, so the right-hand side
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numba
 
-_PKG = Path(__file__).resolve().parents[2]
+_PKG = Path(__file__).resolve().parents[1]
 
 
 def _source_stamp() -> str:

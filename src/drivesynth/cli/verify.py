@@ -1,35 +1,22 @@
-"""The ``verify`` and ``indices`` verbs (wired into ``drivesynth.cli`` by :func:`add_parsers`).
+"""The ``verify`` and ``indices`` verbs: verify a campaign, then draw its report; indices of a trace.
 
     drivesynth verify [CAMPAIGN] [--out DIR] [--workers N] [--scheduler ADDR] [--case ID [--trace FILE]] [--json]
     drivesynth indices TRACE.csv [--json] [--events T0,T1,...]
 
 Exit status: 0 all requirements pass, 1 a requirement fails, 2 bad input.
-This module imports nothing heavy at import time (the simulator loads only
-when a command runs).  ``main(argv)`` runs the two verbs on their own, with
-the same error handling as ``drivesynth.cli.main``.
+Like every verb module, this one imports the stages inside its commands: ``drivesynth --help`` and
+the light verbs start without loading numpy, scipy or the compiled simulator.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from pathlib import Path
 
-from ..errors import InputError, run_cli
+from drivesynth.base.errors import InputError
+from drivesynth.verify.catalogue import INDEX_UNITS, TRACE_ACC, TRACE_TIME
 
-TRACE_TIME = "time[s]"
-TRACE_ACC = "a_vehicle[m/s^2]"
 
-INDEX_UNITS = {
-    "vdv": "m/s^1.75", "rms_w": "m/s^2", "mtvv": "m/s^2", "crest_factor": "", "peak_jerk": "m/s^3",
-    "response_delay": "s", "rise_time": "s", "event_peak_jerk": "m/s^3", "first_shuffle_pp": "m/s^2",
-    "shuffle_frequency_hz": "Hz", "damping_ratio": "", "settling_time": "s", "overshoot": "",
-    "shuffle_band_energy": "m^2/s^3", "event_vdv": "m/s^1.75", "a0": "m/s^2", "a_ss": "m/s^2",
-    "delta": "m/s^2", "t0": "s", "t_end": "s",
-    "manoeuvre_time": "s", "manoeuvre_peak_jerk": "m/s^3", "manoeuvre_impact_speed": "rad/s",
-    "post_shift_pp": "m/s^2", "omega_e_min": "rad/s", "clutch_energy": "J",
-}
 
 
 # --------------------------------------------------------------------------
@@ -48,7 +35,7 @@ def _fmt(v, nd=4):
 
 
 def cmd_verify(args) -> int:
-    from .run import as_campaign, to_json, verify_campaign
+    from drivesynth.verify.run import as_campaign, to_json, verify_campaign
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be >= 1; fix: give a positive number of worker processes")
@@ -60,8 +47,8 @@ def cmd_verify(args) -> int:
         raise InputError("--workers with --scheduler: the Dask cluster has its own workers; fix: drop --workers")
     if args.campaign is None:
         # the main job: design (or load, when up to date) the default controllers first
-        from ..spec import campaign_path
-        from ..synth.cli import ensure_designs
+        from drivesynth.spec import campaign_path
+        from drivesynth.synth.registry import ensure_designs
 
         ensure_designs(campaign_path(None))
     v = verify_campaign(args.campaign, out=args.out, workers=args.workers, scheduler=args.scheduler)
@@ -69,7 +56,7 @@ def cmd_verify(args) -> int:
     if v.out is not None and not getattr(args, "no_report", False):
         import time
 
-        from ..report.html import write_report
+        from drivesynth.report.html import write_report
 
         t0 = time.perf_counter()
         v.files.append(write_report(v.out, campaign=v.campaign, workers=args.workers))   # DIR/index.html, atomically
@@ -113,9 +100,9 @@ def cmd_verify(args) -> int:
 
 
 def _replay(args, camp) -> int:
-    from .cases import Context, expand, find_case, run_case
-    from .run import load_campaign_requirements, to_json
-    from .verdicts import case_verdicts
+    from drivesynth.verify.cases import Context, expand, find_case, run_case
+    from drivesynth.verify.run import load_campaign_requirements, to_json
+    from drivesynth.verify.verdicts import case_verdicts
 
     reqs = load_campaign_requirements(camp)
     if args.trace is not None:
@@ -156,71 +143,6 @@ def _replay(args, camp) -> int:
 # --------------------------------------------------------------------------
 
 
-def read_trace(path):
-    """(t, a, resampled) from a CSV trace with ``time[s]`` and ``a_vehicle[m/s^2]`` columns.
-
-    A non-uniformly sampled trace (steps differing by more than 1 %) is
-    linearly resampled onto a uniform grid at its median step.
-    """
-    import numpy as np
-    import pandas as pd
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: file not found; fix: give the path of a CSV trace with columns "
-                         f"{TRACE_TIME} and {TRACE_ACC}")
-    try:
-        df = pd.read_csv(p)
-    except (ValueError, UnicodeDecodeError, OSError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"{p}: not a readable CSV ({msg}); fix: give a comma-separated file with a header row "
-                         f"naming {TRACE_TIME} and {TRACE_ACC}") from None
-    for col in (TRACE_TIME, TRACE_ACC):
-        if col not in df.columns:
-            have = ", ".join(map(str, df.columns[:8])) or "none"
-            raise InputError(f"{p}: column {col} missing (columns: {have}); fix: name the time column {TRACE_TIME} "
-                             f"and the longitudinal acceleration column {TRACE_ACC}")
-    try:
-        t = df[TRACE_TIME].to_numpy(dtype=float)
-        a = df[TRACE_ACC].to_numpy(dtype=float)
-    except (ValueError, TypeError):
-        raise InputError(f"{p}: columns {TRACE_TIME} / {TRACE_ACC} are not all numbers; fix: remove text and "
-                         "empty cells from them") from None
-    if t.size < 8:
-        raise InputError(f"{p}: {t.size} samples; fix: give a trace of at least 8 samples")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
-        k = int(np.flatnonzero(~(np.isfinite(t) & np.isfinite(a)))[0])
-        raise InputError(f"{p}: row {k + 2} has an empty or non-finite value; fix: remove or fill that row")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        k = int(np.flatnonzero(dt <= 0)[0])
-        raise InputError(f"{p}: {TRACE_TIME} is not strictly increasing at row {k + 3} ({t[k + 1]!r} after "
-                         f"{t[k]!r}); fix: sort the trace by time and drop repeated times")
-    h = float(np.median(dt))
-    resampled = bool(np.max(np.abs(dt - h)) > 0.01 * h)
-    if resampled:
-        n = int(math.floor((t[-1] - t[0]) / h + 1e-9)) + 1
-        tu = t[0] + np.arange(n) * h
-        a = np.interp(tu, t, a)
-        t = tu
-    return t, a, resampled
-
-
-def trace_summary(t, a, events=None) -> dict:
-    """The ``indices`` JSON of a trace: whole-trace values and the first event's, plus every event."""
-    from .indices import detect_events, trace_indices
-
-    evs = list(events) if events is not None else detect_events(t, a)
-    ti = trace_indices(t, a, events=evs)
-    out = {"n_samples": int(len(t)), "fs_hz": float((len(t) - 1) / (t[-1] - t[0])),
-           "events_detected": events is None}
-    for k, v in ti.items():
-        if k != "events":
-            out[k] = v
-    out["events"] = ti["events"]
-    return out
-
-
 def _parse_events(s: str | None):
     if s is None:
         return None
@@ -235,7 +157,8 @@ def _parse_events(s: str | None):
 
 
 def cmd_indices(args) -> int:
-    from .run import to_json
+    from drivesynth.verify.run import to_json
+    from drivesynth.verify.traces import read_trace, trace_summary
 
     events = _parse_events(args.events)
     t, a, resampled = read_trace(args.trace)
@@ -294,18 +217,3 @@ def add_parsers(sub) -> None:
     s.add_argument("--json", action="store_true", help="print the indices as JSON")
     s.add_argument("--events", metavar="T0,T1,...", help="event (pedal step) times in s (default: detected)")
     s.set_defaults(func=cmd_indices)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="drivesynth", description="drivesynth verification verbs")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    add_parsers(sub)
-    return p
-
-
-def main(argv=None) -> int:
-    return run_cli(build_parser(), argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,6 +1,6 @@
 """Simulation of H_m: initial state, the run context for the event driver, and the result.
 
-``drivesynth.sim.simulate.simulate(veh, scenario, model="Hm")`` lands here.
+``drivesynth.sim.simulate.simulate(veh, scenario, model=rm)`` lands here.
 The simulator is the generic solve_ivp event driver of
 :mod:`drivesynth.sim.reference` (DOP853, scipy's event location, a restart at
 every event and every input sample); method "fast" runs it at the given rtol
@@ -31,13 +31,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...errors import InputError
-from ..detailed import layout as L
-from . import hybrid as RH
-from . import layout as RL
+from drivesynth.base.errors import InputError
+from drivesynth.models.detailed import layout as L
+from drivesynth.models.reduced import hybrid as RH
+from drivesynth.models.reduced import layout as RL
+from drivesynth.sim import kernel as K
+from drivesynth.sim.checks import clutch_power_check, energy_check
+from drivesynth.sim.context import MAX_EVENTS, input_schedule, run_counters
+from drivesynth.sim.controllers import loop_signals
+from drivesynth.sim.derived import DERIVED
+from drivesynth.sim.reference import run_events
+from drivesynth.sim.result import SimulationResult
 
 REF_RTOL = 1e-10
-MAX_EVENTS = 50000
 
 
 # ---------------------------------------------------------------------------
@@ -105,9 +111,6 @@ class _Run:
     """Buffers of one H_m run, with the attribute names the event driver uses."""
 
     def __init__(self, rm, veh, scen):
-        from ...sim import kernel as K
-        from ...sim.simulate import input_schedule
-
         sc = scen.scenario
         self.rm = rm
         self.veh = veh
@@ -137,49 +140,33 @@ def default_atol(rm) -> np.ndarray:
     return atol
 
 
-def _result_class():
-    from ...sim.result import SimulationResult
+@dataclass
+class ReducedSimulationResult(SimulationResult):
+    """A SimulationResult of H_m: H_M's columns (see the module docstring) plus alpha_t, T_load."""
 
-    global _RESULT_CLASS
-    if _RESULT_CLASS is None:
-        @dataclass
-        class ReducedSimulationResult(SimulationResult):
-            """A SimulationResult of H_m: H_M's columns (see the module docstring) plus alpha_t, T_load."""
+    extra: dict = field(default_factory=dict)   # name -> (unit, array)
 
-            extra: dict = field(default_factory=dict)   # name -> (unit, array)
+    def __getitem__(self, name):
+        if name in self.extra:
+            return self.extra[name][1]
+        return SimulationResult.__getitem__(self, name)
 
-            def __getitem__(self, name):
-                if name in self.extra:
-                    return self.extra[name][1]
-                return SimulationResult.__getitem__(self, name)
-
-            def columns(self):
-                cols = SimulationResult.columns(self)
-                return cols + [(n, un, a) for n, (un, a) in self.extra.items()]
-
-        _RESULT_CLASS = ReducedSimulationResult
-    return _RESULT_CLASS
+    def columns(self):
+        cols = SimulationResult.columns(self)
+        return cols + [(n, un, a) for n, (un, a) in self.extra.items()]
 
 
-_RESULT_CLASS = None
-
-
-def simulate_reduced(vehicle, scenario, rm=None, controller=None, *, method="fast", rtol=1e-6, atol=None,
+def simulate_reduced(vehicle, scenario, rm, controller=None, *, method="fast", rtol=1e-6, atol=None,
                      ref=None, y_noise=None, y_quant=(0.0, 0.0), delay=0):
-    """Simulate H_m (``rm``, default ``reduce(vehicle)``) on ``scenario``; see :func:`drivesynth.sim.simulate.simulate`."""
-    from ...sim.reference import run_events
-    from .reduction import reduce
+    """Simulate H_m (``rm``, :func:`drivesynth.reduction.reduce` of ``vehicle``) on ``scenario``; see :func:`drivesynth.sim.simulate.simulate`."""
 
     if method not in ("fast", "reference"):
         raise InputError(f"method: unknown '{method}'; fix: use 'fast' or 'reference'")
-    if rm is None:
-        rm = reduce(vehicle)
     if rm.vehicle_hash != vehicle.spec_hash:
         raise InputError(f"model: the reduced model was built for vehicle '{rm.vehicle}' "
                          f"(spec hash {rm.vehicle_hash[:12]}), not for this one ({vehicle.spec_hash[:12]}); "
                          "fix: build it with reduce(vehicle) on this vehicle (scenario overrides included)")
     run = _Run(rm, vehicle, scenario)
-    from ...sim.controllers import loop_signals
 
     ref, y_noise = loop_signals(controller, run.dt, run.u_sched, L.U_TE, ref, y_noise)
     atol = default_atol(rm) if atol is None else np.asarray(atol, float)
@@ -194,7 +181,6 @@ def simulate_reduced(vehicle, scenario, rm=None, controller=None, *, method="fas
 
 def _derived(P: RH.HmParams, x, modes, mem, u):
     """H_M's derived columns for an H_m trace (NaN where H_m has no such torque)."""
-    from ...sim.derived import DERIVED
 
     names = [d[0] for d in DERIVED]
     n = x.shape[0]
@@ -254,8 +240,6 @@ def to_detailed_layout(xr: np.ndarray) -> np.ndarray:
 
 
 def finish(run, method, wall):
-    from ...sim import kernel as K
-    from ...sim.simulate import clutch_power_check, energy_check, run_counters
 
     n_out = int(run.cnt[K.C_OUT])
     xr = run.out_x[:n_out].copy()
@@ -272,7 +256,7 @@ def finish(run, method, wall):
     energy = energy_check(x, der, mem)
     cp = clutch_power_check(t, der, modes)
     sc = run.scen.scenario
-    cls = _result_class()
+    cls = ReducedSimulationResult
     return cls(
         model="H_m", method=method, scenario=sc.name, vehicle=run.veh.meta.name,
         vehicle_hash=run.veh.spec_hash, t=t, x=x, modes=modes, mem=mem, u=u, derived=der,

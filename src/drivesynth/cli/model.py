@@ -1,24 +1,25 @@
-"""drivesynth command line: verbs only, all logic lives in the library."""
+"""The model verbs: ``info``, ``check``, ``simulate``, ``reduce`` and ``compare``.
+
+Verbs only: each composes the stages (spec, models, sim, reduction, verify, report) and prints.  The
+stages are imported inside the commands, so that ``drivesynth --help`` and the light verbs start fast.
+"""
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import InputError, run_cli
+from drivesynth.base.errors import InputError
 
 
 def _vehicle(path):
-    from .spec import default_vehicle_path, load_vehicle
+    from drivesynth.spec import default_vehicle_path, load_vehicle
 
     return load_vehicle(path or default_vehicle_path())
 
 
 def cmd_info(args):
-    from .models.detailed import describe
+    from drivesynth.models.detailed import describe
 
     veh = _vehicle(args.vehicle)
     d = describe()
@@ -42,7 +43,7 @@ def cmd_info(args):
 
 
 def cmd_check(args):
-    from .spec import load_any
+    from drivesynth.spec import load_any
 
     for p in args.specs:
         spec = load_any(p)
@@ -56,8 +57,8 @@ _OUT_KINDS = {".csv": "to_csv", ".mat": "to_mat"}
 
 
 def cmd_simulate(args):
-    from .sim.simulate import simulate
-    from .spec import load_scenario, scenario_path
+    from drivesynth.reduction import simulate
+    from drivesynth.spec import load_scenario, scenario_path
 
     for opt, p, kinds in (("--out", args.out, (".csv", ".mat")), ("--events", args.events, (".csv",)),
                           ("--plot", args.plot, (".png",))):
@@ -72,16 +73,16 @@ def cmd_simulate(args):
     veh = scen.apply_to(base)
     ctrl = None
     if args.controller:
-        from .synth.cli import controller_for_cli
+        from drivesynth.synth.registry import controller_for_run
 
-        ctrl = controller_for_cli(args.controller, base, scen, plant=veh)
+        ctrl = controller_for_run(args.controller, base, scen, plant=veh)
     res = simulate(veh, scen, controller=ctrl, method=args.method, model=args.model)
     if args.out:
         getattr(res, _OUT_KINDS[Path(args.out).suffix.lower()])(args.out)
     if args.events:
         res.events_to_csv(args.events)
     if args.plot:
-        from .report.plots import plot_result
+        from drivesynth.report.plots import plot_result
 
         plot_result(res, args.plot)
     if args.json:
@@ -114,8 +115,8 @@ def _print_summary(res, args):
 
 
 def cmd_reduce(args):
-    from .models.reduced import reduce
-    from .sim.result import _atomic_write
+    from drivesynth.reduction import reduce
+    from drivesynth.base.io import atomic_write_text
 
     if args.out is not None:
         p = Path(args.out)
@@ -128,7 +129,7 @@ def cmd_reduce(args):
     d = rm.to_dict()
     text = json.dumps(d, indent=2)
     if args.out:
-        _atomic_write(args.out, lambda tmp: Path(tmp).write_text(text + "\n"))
+        atomic_write_text(args.out, text + "\n")
     if args.json:
         print(text)
         return 0
@@ -159,8 +160,9 @@ def cmd_reduce(args):
 
 
 def cmd_compare(args):
-    from .models.reduced.compare import SCENARIOS, write_comparison
-    from .spec import load_scenario, scenario_path
+    from drivesynth.report.comparison import write_comparison
+    from drivesynth.verify.agreement import SCENARIOS
+    from drivesynth.spec import load_scenario, scenario_path
 
     default = args.out is None
     out = Path("reports/compare" if default else args.out)
@@ -197,12 +199,8 @@ def cmd_compare(args):
     return 0
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="drivesynth", description="Driveline controller synthesis and verification "
-                                "on the hybrid models H_M / H_m of Balluchi et al.")
-    p.add_argument("--version", action="version", version=f"drivesynth {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True)
-
+def add_parsers(sub) -> None:
+    """Register ``info``, ``check``, ``simulate``, ``reduce`` and ``compare`` on an argparse subparsers object."""
     s = sub.add_parser("info", help="states, FSMs and counts of the models")
     s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
     s.add_argument("--json", action="store_true")
@@ -242,20 +240,3 @@ def build_parser():
                    help="scenario to compare (repeatable; default: launch_1st, shift_2_3, tip_out_tip_in_2nd)")
     s.add_argument("--json", action="store_true", help="print the comparison as JSON")
     s.set_defaults(func=cmd_compare)
-
-    from .report.cli import add_parsers as add_report_parsers
-    from .synth.cli import add_parsers as add_design_parsers
-    from .verify.cli import add_parsers as add_verify_parsers
-
-    add_design_parsers(sub)
-    add_verify_parsers(sub)
-    add_report_parsers(sub)
-    return p
-
-
-def main(argv=None):
-    return run_cli(build_parser(), argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,22 +1,20 @@
-"""The ``regress`` and ``report`` verbs (wired into ``drivesynth.cli`` by :func:`add_parsers`).
+"""The ``regress`` and ``report`` verbs.
 
     drivesynth regress BASELINE CURRENT [--rtol R] [--atol A] [--all]
     drivesynth report DIR [--campaign CAMPAIGN] [--no-compare] [--workers N]
 
 Exit status: regress 0 no regression, 1 a regression, 2 bad input;
-report 0 written, 2 bad input.  Nothing heavy is imported at import time.
+report 0 written, 2 bad input.  The stages are imported inside the commands (a fast start).
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 
-from ..errors import InputError, run_cli
+from drivesynth.base.errors import InputError
 
 
 def cmd_regress(args) -> int:
-    from .regress import regress
+    from drivesynth.report.regress import regress
 
     return regress(args.baseline, args.current, rtol=args.rtol, atol=args.atol, show_all=args.all)
 
@@ -24,7 +22,7 @@ def cmd_regress(args) -> int:
 def cmd_report(args) -> int:
     import time
 
-    from .html import write_report
+    from drivesynth.report.html import write_report
 
     t0 = time.perf_counter()
     if args.workers is not None and args.workers < 1:
@@ -61,18 +59,3 @@ def add_parsers(sub) -> None:
     s.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes drawing the figures (default: all cores; the report is the same for any N)")
     s.set_defaults(func=cmd_report)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="drivesynth", description="drivesynth report verbs")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    add_parsers(sub)
-    return p
-
-
-def main(argv=None) -> int:
-    return run_cli(build_parser(), argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

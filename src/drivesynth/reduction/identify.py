@@ -37,7 +37,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
-from ...errors import InputError
+from drivesynth.base.errors import InputError
 
 T_STEP = 0.3          # s: time of the torque step
 WINDOW = 2.0          # s: response window after the step
@@ -49,8 +49,8 @@ T_ENGINE = 110.0
 
 
 def operating_point(veh, gear: int) -> dict:
-    from ..detailed.crankshaft import t_fric
-    from ..detailed.params import build_params, overall_ratios
+    from drivesynth.models.detailed.crankshaft import t_fric
+    from drivesynth.models.detailed.params import build_params, overall_ratios
 
     P = build_params(veh)
     r = float(overall_ratios(veh)[gear + 1])
@@ -63,7 +63,7 @@ def operating_point(veh, gear: int) -> dict:
 
 
 def step_scenario(veh, op: dict, with_step: bool):
-    from ...spec import Scenario
+    from drivesynth.spec import Scenario
 
     te1 = op["T_e0"] + (op["dT_e"] if with_step else 0.0)
     d = {"scenario": {"name": f"Hm_ident_gear_{op['gear']}", "description": "torque step for the b_i fit",
@@ -77,7 +77,7 @@ def step_scenario(veh, op: dict, with_step: bool):
 
 def hm_step_response(veh, gear: int) -> dict:
     """H_M's small-signal step response in ``gear`` (difference of two runs), see the module docstring."""
-    from ...sim.simulate import simulate
+    from drivesynth.sim.simulate import simulate
 
     op = operating_point(veh, gear)
     base = simulate(veh, step_scenario(veh, op, False))
@@ -132,7 +132,7 @@ def linear_step_response(A, B, t, du) -> np.ndarray:
 
 def identify_damping(veh, rm, gear: int, method: str = "lsq"):
     """(DampingFit, b_i) for ``gear`` of the reduced model ``rm`` (k_i already set)."""
-    from .reduction import DampingFit
+    from drivesynth.models.reduced.reduction import DampingFit
 
     hm = hm_step_response(veh, gear)
     t, ye, yv = hm["t"], hm["d_omega_e"], hm["d_omega_v"]
