@@ -57,7 +57,7 @@ def closed_loop_times(veh, scen, settings, repeat, record=False):
             for g, q in ctrl.qps.items():
                 orig = q.solve
 
-                def spy(qv, q=q, g=g, orig=orig):
+                def spy(qv, q=q, g=g, orig=orig, rec=rec):
                     out = orig(qv)
                     rec.append((g, q.theta.copy(), q.l.copy(), q.u.copy(), float(out[0][0]) * q.s_u, out[1]))
                     return out
@@ -103,14 +103,14 @@ def cvxpy_times(ctrl, recs, solver):
     opts = ({"eps_abs": o.eps_abs, "eps_rel": o.eps_rel, "warm_start": True, "polish": False,
              "max_iter": o.max_iter} if solver == "OSQP" else {})
     us, u0 = [], []
-    for g, th_v, l, u, _, _ in recs:
+    for g, th_v, l_v, u, _, _ in recs:
         prob, U, th, lo, hi, r0lo, r0hi = probs[g]
         N = U.shape[0]
         t0 = time.perf_counter()
         th.value = th_v
-        lo.value = l[:N]
+        lo.value = l_v[:N]
         hi.value = u[:N]
-        r0lo.value = l[N]
+        r0lo.value = l_v[N]
         r0hi.value = u[N]
         prob.solve(solver=solver, **opts)
         us.append((time.perf_counter() - t0) * 1e6)
@@ -186,7 +186,7 @@ def dompc_times(ctrl, recs, max_steps):
     idx = np.unique(np.linspace(0, len(recs) - 1, min(max_steps, len(recs))).astype(int))
     us, u0 = [], []
     for i in idx:
-        g, th, l, u, _, _ = recs[i]
+        g, th, l_v, u, _, _ = recs[i]
         if g not in built:
             built[g] = build(g)
         m, q, cur = built[g]
@@ -195,7 +195,7 @@ def dompc_times(ctrl, recs, max_steps):
         sc = ctrl.settings.scaling
         zref = float(a[0] * th[4] * q.s_u + a[1] * th[1] * sc.omega_e + a[2] * th[2] * sc.omega_v
                      + a[3] * th[3] * q.s_d + a[4]) / (q.r * sc.torque)
-        cur.update(zref=zref, ud=float(th[4]), hi=float(u[0]), lo=float(l[0]))
+        cur.update(zref=zref, ud=float(th[4]), hi=float(u[0]), lo=float(l_v[0]))
         # the road load enters the model as a state in the scaled units of GearQP
         x0 = np.r_[th[0:3], th[3], th[5]].reshape(-1, 1)
         m.u0 = np.array([[th[5]]])

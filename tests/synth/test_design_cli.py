@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from drivesynth import cli
 from drivesynth.base.errors import InputError
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.spec.common import repo_root
-from drivesynth import cli
-from drivesynth.synth import registry as scli
 from drivesynth.synth import gains
+from drivesynth.synth import registry as scli
 
 ROOT = repo_root()
 SETTINGS = ROOT / "controllers" / "settings" / "lqr.toml"
@@ -34,7 +34,7 @@ def test_design_lqr_writes_gain_file_and_header_and_json_has_the_matrices(tmp_pa
     assert out.is_file() and out.with_suffix(".h").is_file()
     d = json.loads(stdout)
     assert sorted(d["gears"]) == ["1", "2", "3", "4", "5"]
-    for g, m in d["gears"].items():
+    for _g, m in d["gears"].items():
         A, B, Q, R, K = (np.array(m[k], float) for k in ("A", "B", "Q", "R", "K"))
         assert A.shape == (3, 3) and B.shape == (3, 1) and Q.shape == (3, 3) and R.shape == (1, 1)
         P = sla.solve_discrete_are(A, B, Q, R)        # anyone can check K from what is printed

@@ -19,10 +19,9 @@ import pytest
 import scipy.linalg as sla
 
 from drivesynth.base.errors import InputError, SpecError
-from drivesynth.reduction import reduce
-from drivesynth.sim.controllers import LinearController
-from drivesynth.reduction import simulate
+from drivesynth.reduction import reduce, simulate
 from drivesynth.sim.context import input_schedule
+from drivesynth.sim.controllers import LinearController
 from drivesynth.spec import Scenario, default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.spec.common import repo_root
 from drivesynth.synth import gains, lqr, registry
@@ -79,7 +78,7 @@ def _tip_in(duration=None, **inputs):
 
 
 # --------------------------------------------------------------------------
-# item 6: the gains equal the Riccati solutions
+# the gains equal the Riccati solutions
 # --------------------------------------------------------------------------
 
 

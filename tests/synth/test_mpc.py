@@ -377,12 +377,12 @@ def test_minus_friction_floor_is_the_friction_table(veh, settings):
 def test_gap_model_is_h_m_with_the_shaft_free(veh, content):
     """The estimator's gap model: H_m's A with k = b = 0 (nothing depends on the position in the gap), and
     the filter never corrects that position (no measurement sees it)."""
-    from drivesynth.reduction import reduce
     from drivesynth.models.reduced.reduction import a_matrix
+    from drivesynth.reduction import reduce
 
     rm = reduce(veh)
     assert content["model"]["alpha_backlash"] == veh.semi_axle.alpha_backlash > 0
-    for key, gd in content["gears"].items():
+    for _key, gd in content["gears"].items():
         r = gd["ratio"]
         A, A_gap = np.asarray(gd["A"]), np.asarray(gd["A_gap"])
         np.testing.assert_allclose(A_gap, a_matrix(r, 0.0, 0.0, rm.J_1, rm.J_v_eq, rm.b_e, rm.B_p, rm.b_v_eq))
@@ -470,7 +470,8 @@ def test_delay_compensation_on_an_ecu_with_one_sample_of_delay(tmp_path, veh, se
 
     paths = {}
     for d in (0, 1):
-        paths[d] = write_gain_file(tmp_path / f"mpc_d{d}.json", mpc.design(veh, _with(settings, **{"horizon.delay": d})))
+        paths[d] = write_gain_file(tmp_path / f"mpc_d{d}.json",
+                                   mpc.design(veh, _with(settings, **{"horizon.delay": d})))
     camp = tmp_path / "delay.toml"
     camp.write_text(DELAY_CAMPAIGN.format(veh=default_vehicle_path(), g0=paths[0], g1=paths[1]))
     v = verify_campaign(camp, write=False, workers=1, progress=False)
@@ -504,14 +505,14 @@ def test_scalar_table_lookup_is_np_interp(content):
     for w_key, T_key in (("full_load_speed", "full_load_torque"), ("floor_speed", "floor_torque")):
         xp, fp = lim[w_key], lim[T_key]
         xs = np.concatenate([rng.uniform(0.5 * xp[0], 1.5 * xp[-1], 500), xp, [0.0, 1e4]])
-        np.testing.assert_allclose([mpc._interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)
+        np.testing.assert_allclose([mpc.interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)
 
 
 def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
     """The MPC's demand reference carries the tip-out reserve (the LQR's, per gear: wheel torque / ratio),
     through the same reference signals as every controller."""
-    from drivesynth.sim.controllers import reference_signals
     from drivesynth.sim.context import input_schedule
+    from drivesynth.sim.controllers import reference_signals
 
     ctrl = mpc.controller_from_gains(content)
     R = settings.limits.tip_out_reserve

@@ -1,4 +1,4 @@
-"""Trajectory optimisation on H_m (issue 4, items 4 and 6): shift without / with the clutch, launch.
+"""Trajectory optimisation on H_m: shift without / with the clutch, launch.
 
 Every check is made on a simulation of the plan (H_m replay, then H_M), with quantities computed here
 from the simulator's traces and the vehicle spec, not read off the optimiser's own output:
@@ -23,11 +23,11 @@ import math
 import numpy as np
 import pytest
 
+from drivesynth import cli
 from drivesynth.base.errors import InputError, SpecError
 from drivesynth.models.detailed import layout as L
 from drivesynth.reduction import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle
-from drivesynth import cli
 from drivesynth.synth import gains, registry
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.indices import lowpass_zero_phase
@@ -397,7 +397,8 @@ def test_design_script_writes_gain_file_and_scenario(tmp_path, capsys):
     data = gains.read_gain_file(out)
     scen = load_scenario(sc)
     assert scen.name == "trajopt_launch"
-    np.testing.assert_allclose(scen.sample_inputs()["P_clutch"], T.scenario_from_gains(data).sample_inputs()["P_clutch"])
+    np.testing.assert_allclose(scen.sample_inputs()["P_clutch"],
+                               T.scenario_from_gains(data).sample_inputs()["P_clutch"])
     bad = tmp_path / "bad.toml"
     bad.write_text("[design]\nname = 1\n")
     out2 = tmp_path / "x.json"

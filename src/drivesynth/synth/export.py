@@ -22,7 +22,14 @@ import re
 
 import numpy as np
 
-from drivesynth.synth.lqr import ALL_GEARS, CONTROLLER_STATES, DESIGN_STATES, ESTIMATOR_STATES, INPUT_NAMES
+from drivesynth.synth.gains import write_text_file
+from drivesynth.synth.lqr.layout import (
+    CONTROLLER_GEARS,
+    CONTROLLER_STATES,
+    DESIGN_STATES,
+    ESTIMATOR_STATES,
+    INPUT_NAMES,
+)
 
 
 def _num(x: float) -> str:
@@ -48,6 +55,19 @@ def _array(name: str, a, dims: list[str]) -> str:
 
 
 def c_identifier(name: str) -> str:
+    """A C identifier from a design name.
+
+    Parameters
+    ----------
+    name : str
+        The design name.
+
+    Returns
+    -------
+    str
+        ``name`` with every character outside [0-9A-Za-z_] replaced by ``_``, prefixed ``ds_`` if it would
+        be empty or start with a digit.
+    """
     s = re.sub(r"[^0-9A-Za-z_]", "_", name)
     if not s or s[0].isdigit():
         s = "ds_" + s
@@ -55,7 +75,18 @@ def c_identifier(name: str) -> str:
 
 
 def lqr_header(content: dict) -> str:
-    """The C header text of an LQR gain-file content (see the module docstring)."""
+    """The C header text of an LQR gain-file content (see the module docstring).
+
+    Parameters
+    ----------
+    content : dict
+        The LQR gain-file content (as read back from JSON).
+
+    Returns
+    -------
+    str
+        The header; the same content gives the same bytes.
+    """
     pre = c_identifier(content["name"]).lower()
     P = pre.upper()
     gears = sorted(content["gears"], key=int)
@@ -64,7 +95,7 @@ def lqr_header(content: dict) -> str:
              for sec, keys in (("lqr", ("A", "B", "Q", "R", "K")), ("kalman", ("Phi", "Gamma", "C", "M", "L")))
              for key in keys}
     ctrl = {key: np.array([(content["gears"][str(g)]["controller"] if str(g) in content["gears"]
-                            else content["passthrough"])[key] for g in ALL_GEARS], float) for key in "ABCDE"}
+                            else content["passthrough"])[key] for g in CONTROLLER_GEARS], float) for key in "ABCDE"}
     v = content["vehicle"]
     lines = [
         f"/* {content['name']}.h: anti-shuffle LQR + Kalman filter gains per gear (drivesynth, kind lqr).",
@@ -76,7 +107,8 @@ def lqr_header(content: dict) -> str:
         " *   x_i = integral of (T_ref - T_sma); dT = T_e - T_e_demand = -K z.",
         f" * Kalman state x = ({', '.join(ESTIMATOR_STATES)}), y = (omega_e, omega_v);",
         " *   x_f = x_p + M (y - C x_p), x_p+ = Phi x_f + Gamma (u_applied - T_offset), L = Phi M.",
-        f" * Whole law, state ({', '.join(CONTROLLER_STATES)}), v = ({', '.join(INPUT_NAMES)}), index gear + 1 (gears -1..5):",
+        f" * Whole law, state ({', '.join(CONTROLLER_STATES)}), v = ({', '.join(INPUT_NAMES)}),"
+        " index gear + 1 (gears -1..5):",
         " *   u = sat(C x + D v), x <- A x + B v + E u_applied.",
         " */",
         f"#ifndef {P}_H",
@@ -91,7 +123,7 @@ def lqr_header(content: dict) -> str:
         f"#define {P}_NU 1",
         f"#define {P}_NX {len(ESTIMATOR_STATES)}",
         f"#define {P}_NY 2",
-        f"#define {P}_N_SCHED {len(ALL_GEARS)}",
+        f"#define {P}_N_SCHED {len(CONTROLLER_GEARS)}",
         f"#define {P}_NC {len(CONTROLLER_STATES)}",
         f"#define {P}_NV {len(INPUT_NAMES)}",
         "",
@@ -125,8 +157,20 @@ def lqr_header(content: dict) -> str:
 
 
 def write_lqr_header(path, content: dict):
-    from drivesynth.synth.gains import write_text_file
+    """Write the C header of an LQR gain-file content.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.h`` file to write (atomically).
+    content : dict
+        The LQR gain-file content.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     return write_text_file(path, lqr_header(content))
 
 

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from drivesynth.base.errors import InputError
-from drivesynth.spec.plan import GAINS_FORMAT
 from drivesynth.base.io import atomic_write_text
+from drivesynth.spec.plan import GAINS_FORMAT
 
 FORMAT = GAINS_FORMAT
 KINDS = ("lqr", "mpc", "shift", "launch")
@@ -90,9 +90,11 @@ def read_gain_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     except IsADirectoryError:
         raise InputError(f"{path}: is a directory, not a gain file; fix: give the path of a .json gain file") from None
     except UnicodeDecodeError:
-        raise InputError(f"{path}: gain file is not UTF-8 text; fix: give a .json gain file written by a design") from None
+        raise InputError(f"{path}: gain file is not UTF-8 text; "
+                         f"fix: give a .json gain file written by a design") from None
     except OSError as exc:
-        raise InputError(f"{path}: gain file cannot be read ({exc.strerror or exc}); fix: check the file permissions") from None
+        raise InputError(f"{path}: gain file cannot be read ({exc.strerror or exc}); "
+                         f"fix: check the file permissions") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -1,14 +1,21 @@
-"""Settings tables shared by more than one design kind."""
+"""Settings shared by more than one design kind: where a kind's settings file lives, how it is read and
+validated, and the tables the kinds have in common."""
 
 from __future__ import annotations
 
-from typing import Annotated
+import os
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
 
 from pydantic import Field
 
-from drivesynth.spec.common import Num, Pos, SpecModel
+from drivesynth.base.errors import InputError
+from drivesynth.sim.controllers import tip_out_reserve_shaping
+from drivesynth.spec.common import Num, Pos, SpecModel, read_toml, repo_root, validate_model
 
-__all__ = ["TipOutReserveSettings"]
+__all__ = ["TipOutReserveSettings", "as_settings", "default_settings_path", "load_settings_file"]
+
+SettingsT = TypeVar("SettingsT", bound=SpecModel)
 
 
 class TipOutReserveSettings(SpecModel):
@@ -18,3 +25,92 @@ class TipOutReserveSettings(SpecModel):
     tip_out_reserve: Annotated[Num, Field(ge=0)] = Field(
         default=0.0, description="the torque reserve above the floor after a tip-out, in N m at the wheel")
     tip_out_reserve_time: Pos = Field(default=0.3, description="the fade-out time constant of the reserve in s")
+
+    def reserve_shaping(self, floor: float, ratios: dict) -> dict | None:
+        """The controller's ``demand_shaping`` for this reserve.
+
+        Parameters
+        ----------
+        floor : float
+            The engine-torque floor the reserve sits above [N m].
+        ratios : dict
+            Gear -> overall ratio tau_g tau_diff [-] of the gears that get the reserve.
+
+        Returns
+        -------
+        dict or None
+            ``floor`` [N m], ``tau`` [s] and ``reserve_by_gear`` [N m at the engine, gears -1..5], as
+            :func:`drivesynth.sim.controllers.tip_out_reserve_shaping`; None when the reserve is 0 (off).
+        """
+        return tip_out_reserve_shaping(floor, self.tip_out_reserve, self.tip_out_reserve_time, ratios)
+
+
+def default_settings_path(rel: Path) -> Path:
+    """The default settings file of a kind.
+
+    Parameters
+    ----------
+    rel : Path
+        Its path relative to the repository, e.g. ``controllers/settings/lqr.toml``.
+
+    Returns
+    -------
+    Path
+        ``rel`` under the repository root, or under the working directory when no repository is found.
+    """
+    root = repo_root()
+    return (root if root is not None else Path.cwd()) / rel
+
+
+def load_settings_file(model: type[SettingsT], path: str | os.PathLike[str] | None, default_rel: Path) -> SettingsT:
+    """Read and validate a design-settings TOML file.
+
+    Parameters
+    ----------
+    model : type
+        The settings model (a :class:`~drivesynth.spec.common.SpecModel`) of the kind.
+    path : str, os.PathLike or None
+        The settings file; None for the kind's default (``default_rel`` in the repository).
+    default_rel : Path
+        The default file relative to the repository.
+
+    Returns
+    -------
+    SpecModel
+        The validated settings; a one-line :class:`~drivesynth.base.errors.SpecError` naming the file and
+        the key otherwise.
+    """
+    p = default_settings_path(default_rel) if path is None else Path(path)
+    return validate_model(model, read_toml(p), str(p))
+
+
+def as_settings(model: type[SettingsT], settings: Any, default_rel: Path, source: str = "settings") -> SettingsT:
+    """Design settings from whatever a ``design()`` caller gives.
+
+    Parameters
+    ----------
+    model : type
+        The settings model of the kind.
+    settings : model instance, dict, str, os.PathLike or None
+        Validated settings (returned as they are), their content as a dict (validated, errors labelled
+        ``source``), a settings file, or None for the kind's default file.
+    default_rel : Path
+        The default settings file relative to the repository.
+    source : str
+        The label of a dict's validation errors.
+
+    Returns
+    -------
+    SpecModel
+        The validated settings; SpecError on invalid content, InputError on an unusable type.
+    """
+    if settings is None:
+        return load_settings_file(model, None, default_rel)
+    if isinstance(settings, model):
+        return settings
+    if isinstance(settings, dict):
+        return validate_model(model, settings, source)
+    if isinstance(settings, (str, os.PathLike)):
+        return load_settings_file(model, settings, default_rel)
+    raise InputError(f"settings: cannot use a {type(settings).__name__}; fix: give a settings file path, "
+                     "a dict or the result of load_settings()")

@@ -1,0 +1,137 @@
+"""The LQR design settings, controllers/settings/lqr.toml: validation and loading."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import AfterValidator, Field, model_validator
+
+from drivesynth.spec.common import Num, Pos, SpecModel, Str, problem
+from drivesynth.synth.common.settings import TipOutReserveSettings, as_settings, load_settings_file
+from drivesynth.synth.common.settings import default_settings_path as kind_settings_path
+from drivesynth.synth.lqr.layout import SETTINGS_REL
+
+__all__ = ["DesignSection", "KalmanSection", "LimitsSection", "LqrSection", "LqrSettings", "coerce_settings",
+           "default_settings_path", "load_settings", "load_settings_lqr"]
+
+GearNum = Annotated[int, Field(ge=1, le=5, strict=True)]
+
+
+class DesignSection(SpecModel):
+    """[design]"""
+
+    name: Str = Field(description="the design name written to the gain file")
+    dt: Annotated[Pos, Field(le=1.0)] = Field(description="the controller sample time in s")
+    gears: Annotated[tuple[GearNum, ...], Field(min_length=1)] = Field(
+        description="the forward gears (1..5) to design an LQR for")
+    b_method: Literal["lsq", "decay"] = Field(description="the identification method of H_m's b_i")
+
+    @model_validator(mode="after")
+    def _unique(self):
+        if len(set(self.gears)) != len(self.gears):
+            raise problem("lists a gear twice", "list each gear of {desc} once", got=self.gears, key="gears")
+        return self
+
+
+class LqrSection(SpecModel):
+    """[lqr]: Bryson maxima (weight = 1 / max^2)."""
+
+    twist_rate_max: Pos = Field(description="the acceptable twist rate omega_e/r - omega_v in rad/s")
+    error_max: Pos = Field(description="the acceptable wheel-torque tracking error in N m")
+    integral_max: Pos = Field(description="the acceptable integral of the tracking error in N m s")
+    torque_max: Pos = Field(description="the acceptable engine-torque correction in N m")
+    anti_windup: Annotated[Num, Field(ge=0.0, le=1.0)] = Field(
+        description="the anti-windup conditioning gain of the integrator (0 to 1)")
+
+
+class KalmanSection(SpecModel):
+    """[kalman]: noise levels of the steady-state Kalman filter."""
+
+    sigma_omega_e: Pos = Field(description="the engine speed measurement noise (standard deviation) in rad/s")
+    sigma_omega_v: Pos = Field(description="the vehicle speed measurement noise (standard deviation) in rad/s")
+    sigma_engine_torque: Pos = Field(description="the engine torque process noise (standard deviation) in N m")
+    sigma_load_torque: Pos = Field(description="the road-load random-walk intensity in N m/sqrt(s)")
+
+
+def _limit(names: tuple[str, ...]):
+    """A torque limit: one of ``names`` or a finite number (N m)."""
+    choices = " or ".join(f'"{n}"' for n in names)
+
+    def check(v):
+        if isinstance(v, str):
+            if v in names:
+                return v
+            raise problem(f"unknown limit rule \"{v}\"", f"use {choices} or a number in N m", got=v)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise problem(f"must be {choices} or a finite number", f"give {{desc}} as {choices} or a number in N m",
+                          got=v)
+        return float(v)
+
+    return Annotated[Any, AfterValidator(check)]
+
+
+class LimitsSection(TipOutReserveSettings):
+    """[limits]: the engine-torque command limits and the tip-out reserve."""
+
+    u_min: _limit(("closed_throttle",)) = Field(description="the lower engine-torque limit")
+    u_max: _limit(("full_load_curve", "full_load_min", "full_load_max")) = Field(
+        description="the upper engine-torque limit")
+
+
+class LqrSettings(SpecModel):
+    """The whole controllers/settings/lqr.toml."""
+
+    design: DesignSection = Field(description="the [design] table")
+    lqr: LqrSection = Field(description="the [lqr] table")
+    kalman: KalmanSection = Field(description="the [kalman] table")
+    limits: LimitsSection = Field(description="the [limits] table")
+
+
+def default_settings_path() -> Path:
+    """The default LQR settings file.
+
+    Returns
+    -------
+    Path
+        controllers/settings/lqr.toml of the repository (of the working directory without one).
+    """
+    return kind_settings_path(SETTINGS_REL)
+
+
+def load_settings(path: str | os.PathLike[str] | None = None) -> LqrSettings:
+    """Read and validate LQR design settings.
+
+    Parameters
+    ----------
+    path : str, os.PathLike or None
+        The settings file; None for controllers/settings/lqr.toml.
+
+    Returns
+    -------
+    LqrSettings
+        The validated settings; a one-line SpecError on problems.
+    """
+    return load_settings_file(LqrSettings, path, SETTINGS_REL)
+
+
+# alias with the kind in its name (the CLI's naming)
+load_settings_lqr = load_settings
+
+
+def coerce_settings(settings: Any) -> LqrSettings:
+    """LQR settings from validated settings, their content as a dict, a settings file or None (the default).
+
+    Parameters
+    ----------
+    settings : LqrSettings, dict, str, os.PathLike or None
+        What ``design()`` was given.
+
+    Returns
+    -------
+    LqrSettings
+        The validated settings; SpecError on invalid content, InputError on an unusable type.
+    """
+    return as_settings(LqrSettings, settings, SETTINGS_REL)

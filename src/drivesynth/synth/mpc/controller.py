@@ -1,0 +1,352 @@
+"""The MPC controller of a gain file: gear scheduling and the clutch hand-over, the Kalman filter with
+the backlash gap, the per-sample QP solve with its fallback, and the log (the formulation:
+:mod:`drivesynth.synth.mpc`)."""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+
+import numpy as np
+
+from drivesynth.base.errors import InputError, SpecError
+from drivesynth.synth.common.kalman import estimator_model
+from drivesynth.synth.mpc.layout import GAP_STATUS, KIND, REF_NAMES
+from drivesynth.synth.mpc.qp import OSQP_SOLVED, GearQP
+from drivesynth.synth.mpc.settings import MPCSettings, settings_from_dict
+
+__all__ = ["MPCController", "controller_from_gains", "interp1"]
+
+
+def interp1(x: float, xp: list, fp: list) -> float:
+    """np.interp for one scalar on plain lists (same clamping at the ends), without numpy's call overhead.
+
+    Parameters
+    ----------
+    x : float
+        Where to interpolate (the units of ``xp``, e.g. rad/s).
+    xp : list of float
+        The increasing abscissae.
+    fp : list of float
+        The values at ``xp`` (e.g. N m).
+
+    Returns
+    -------
+    float
+        The linear interpolation, ``fp[0]`` / ``fp[-1]`` outside the table.
+    """
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[-1]:
+        return fp[-1]
+    j = bisect.bisect_right(xp, x)
+    x0, x1 = xp[j - 1], xp[j]
+    return fp[j - 1] + (fp[j] - fp[j - 1]) * (x - x0) / (x1 - x0)
+
+
+class MPCController:
+    """Gear-scheduled MPC with a Kalman filter; the simulator's split protocol (output + update).
+
+    Counters (reset by :meth:`reset`): ``n_solves``, ``n_fallbacks`` (solves whose status was not
+    "solved": the rate-limited demand was applied instead), ``solve_status_counts`` (status -> count).
+    :meth:`history` gives the per-sample log (command, bounds, status, iterations, solve time).
+    """
+
+    def __init__(self, data: dict, settings: MPCSettings | None = None):
+        self.data = data
+        if settings is None:
+            try:
+                settings = settings_from_dict(data["settings"], "gain file: settings")
+            except SpecError as exc:
+                raise InputError(f"gain file: its design settings do not validate ({str(exc).split('; fix:')[0]}); "
+                                 "it was designed by another drivesynth version; fix: re-run drivesynth design "
+                                 "mpc for it") from None
+        self.settings = settings
+        s = self.settings
+        self.dt = float(data["dt"])
+        self.name = data.get("name", "mpc")
+        self.ref_names = REF_NAMES
+        self.inputs = ("omega_e", "omega_vehicle") + REF_NAMES
+        self.outputs = ("T_e",)
+        lim = data["limits"]
+        self._fl_w = np.asarray(lim["full_load_speed"], float)
+        self._fl_T = np.asarray(lim["full_load_torque"], float)
+        self._fr_w = np.asarray(lim["floor_speed"], float)
+        self._fr_T = np.asarray(lim["floor_torque"], float)
+        # plain lists for the per-sample scalar lookups (np.interp costs ~4 us a call on a scalar)
+        self._fl_wl, self._fl_Tl = self._fl_w.tolist(), self._fl_T.tolist()
+        self._fr_wl, self._fr_Tl = self._fr_w.tolist(), self._fr_T.tolist()
+        self.u_min = float(self._fr_T.min())      # the widest bounds (the per-step ones are tighter)
+        self.u_max = float(self._fl_T.max())
+        self.du_max = float(lim["torque_rate_max"]) * self.dt
+        self.slip_speed = float(lim["slip_speed"])
+        self.release_speed = float(lim.get("release_speed", self.slip_speed))
+        self.engage_samples = int(lim["engage_samples"])
+        m = data["model"]
+        self.model = m
+        self.T_offset = float(m["T_offset"])
+        self.qps = {}
+        self.est = {}
+        for key, gd in sorted(data["gears"].items(), key=lambda kv: int(kv[0])):
+            g = int(key)
+            self.qps[g] = GearQP(gd, s, m)
+            F, G, c, H = estimator_model(np.asarray(gd["Ad"], float), np.asarray(gd["Bd"], float), self.T_offset)
+            self.est[g] = {"F": F, "G": G, "c": c, "H": H, "M": np.asarray(gd["kalman_gain"], float),
+                           "ref": np.asarray(gd["shaft_reference"], float), "r": float(gd["ratio"]),
+                           "k": float(gd["k"]), "b": float(gd["b"])}
+            if "Ad_gap" in gd:
+                Fg, Gg, cg, _ = estimator_model(np.asarray(gd["Ad_gap"], float), np.asarray(gd["Bd_gap"], float),
+                                                self.T_offset)
+                self.est[g].update({"F_gap": Fg, "G_gap": Gg, "c_gap": cg,
+                                    "M_gap": np.asarray(gd["kalman_gain_gap"], float),
+                                    "A_gap": np.asarray(gd["A_gap"], float)})
+        bl = s.backlash
+        self.alpha_b = float(m.get("alpha_backlash", 0.0))
+        self.gap_mode = bool(bl.traverse) and self.alpha_b > 0.0 and all("F_gap" in e for e in self.est.values())
+        self.traverse_speed = float(bl.traverse_speed)
+        self.traverse_time = float(bl.traverse_time)
+        self.delay = int(s.horizon.delay)
+        # the tip-out reserve (drivesynth.sim.controllers.tip_out_reserve), applied to the demand reference;
+        # its floor is the highest of the torque floor table (0 for "closed_throttle"; with "minus_friction"
+        # a closed-throttle demand of 0 sits above the floor, the law has authority both ways and none applies)
+        self.demand_shaping = s.limits.reserve_shaping(
+            float(self._fr_T.max()), {int(k): float(gd["ratio"]) for k, gd in data["gears"].items()})
+        # the longest plausible traverse: 5 x the gap crossed at traverse_speed
+        self.gap_samples_max = int(math.ceil(5.0 * 2.0 * self.alpha_b / self.traverse_speed / self.dt))
+        self.reset()
+
+    # -- protocol ------------------------------------------------------------
+    def reset(self):
+        """Back to the initial state: counters, log, estimator, and fresh OSQP solvers (no warm start left
+        over from a previous run, so a run is reproducible)."""
+        self.n_fallbacks = 0
+        self.n_solves = 0
+        self.solve_status_counts = {}
+        self._gear = None          # gear of the running estimator (None: not running)
+        self._xi = None            # corrected estimate x(k|k) = (alpha_t, omega_e, omega_v, T_load)
+        self._xi_pred = None       # predicted estimate x(k|k-1)
+        self._u_prev = None        # the torque applied at the previous sample
+        self._cmds = []            # the last horizon.delay commands, oldest first (still in the actuator path)
+        self._side = 1             # backlash: +1 drive contact, -1 coast contact, 0 in the gap
+        self.n_gap_samples = 0     # samples run by the traverse law
+        self._gap_run = 0          # consecutive samples in the gap
+        self._locked = 0           # consecutive samples with the clutch judged closed
+        self._locked_gear = None
+        self._log = {k: [] for k in ("t", "gear", "u", "lo", "hi", "demand", "status", "iter", "solve_us",
+                                     "fallback")}
+        for q in self.qps.values():
+            q.setup(self.settings.osqp)
+
+    def bounds(self, omega_e):
+        """(T_min, T_max) of the engine torque at engine speed omega_e [rad/s] (tables clamped at their ends)."""
+        w = abs(float(omega_e))
+        return interp1(w, self._fr_wl, self._fr_Tl), interp1(w, self._fl_wl, self._fl_Tl)
+
+    def quasi_static_estimate(self, g, y, T, d):
+        """An initial estimate in gear g: the measured speeds, the quasi-static twist under torque T, load d."""
+        e = self.est[g]
+        we, wv = float(y[0]), float(y[1])
+        Tref = float(e["ref"] @ np.array([T, we, wv, d, 1.0]))
+        alpha = (Tref - e["b"] * (we / e["r"] - wv)) / e["k"]
+        self._side = 1 if alpha >= 0.0 else -1
+        return np.array([alpha, we, wv, d])
+
+    def _backlash_transitions(self):
+        """The estimator's backlash FSM, after each correction.  In contact (side s = +-1) the first state is
+        H_m's shaft twist alpha_t; a twist of the other sign means the shaft unloaded and the gap opened:
+        the first state becomes the position in the gap, s alpha_b + alpha_t (the gap runs over
+        [-alpha_b, alpha_b], alpha_b the vehicle's half gap at the wheel).  In the gap, leaving
+        [-alpha_b, alpha_b] is the contact on that side, with the overshoot as the new twist."""
+        xi, ab = self._xi, self.alpha_b
+        if self._side != 0 and self._side * xi[0] < 0.0:
+            xi[0] = self._side * ab + xi[0]
+            self._side = 0
+        if self._side == 0 and abs(xi[0]) > ab:
+            self._side = 1 if xi[0] > 0.0 else -1
+            xi[0] -= self._side * ab
+
+    def _traverse(self, g, y, T_d, lo, hi, up):
+        """The gap-traverse law: the engine torque that brings the relative speed omega_e / r - omega_v to
+        +-traverse_speed (towards the contact the demand's shaft torque asks for) with time constant
+        traverse_time, from H_m with the shaft free (the gap model); clipped to the bounds and rate window."""
+        e = self.est[g]
+        xi = self._xi
+        Tref = float(e["ref"] @ np.array([T_d, xi[1], xi[2], xi[3], 1.0]))
+        target = self.traverse_speed if Tref >= 0.0 else -self.traverse_speed
+        r = e["r"]
+        v_rel = float(xi[1]) / r - float(xi[2])      # the filtered speeds (raw crank-speed jitter x r J_1 / tau)
+        A, x = e["A_gap"], xi[:3]
+        dwv = float(A[2] @ x) - xi[3] / float(self.model["J_v_eq"])
+        dwe_want = r * ((target - v_rel) / self.traverse_time + dwv)
+        T = self.T_offset + (dwe_want - float(A[1] @ x)) * float(self.model["J_1"])
+        return min(max(T, max(lo, up - self.du_max)), min(hi, up + self.du_max))
+
+    def road_load(self, omega_v):
+        """H_m's flat-road load at wheel speed omega_v: (T_roll + c_air omega_v^2) sign(omega_v)."""
+        m = self.model
+        if abs(omega_v) <= 1e-3:
+            return 0.0
+        return math.copysign(float(m["T_roll"]) + float(m["air_coef"]) * omega_v * omega_v, omega_v)
+
+    def solve_qp(self, gear, xhat, T_d, u_prev, omega_e, bounds=None):
+        """One MPC solve in ``gear`` from the estimate ``xhat`` = (alpha_t, omega_e, omega_v, T_load):
+        (first move [N m], OSQP status value, status, iterations, time of update + solve [us], all N torques).
+
+        This is what :meth:`output` does each sample (the solver keeps its warm start); the first move is
+        returned as OSQP gives it (no clipping, no fallback).  ``bounds``: (T_min, T_max) if already known."""
+        lo, hi = self.bounds(omega_e) if bounds is None else bounds
+        q = self.qps[int(gear)]
+        th = q.set_params(xhat, T_d, min(max(u_prev, lo), hi), lo, hi)
+        qv = q.Gq @ th
+        t0 = time.perf_counter()
+        x, st, name, it = q.solve(qv)
+        us = (time.perf_counter() - t0) * 1e6
+        return float(x[0]) * q.s_u, st, name, it, us, np.asarray(x) * q.s_u
+
+    def output(self, t, y, ref, gear=1):
+        """The engine-torque command [N m] at time ``t`` [s] from the measured (omega_e, omega_v) [rad/s] ``y``,
+        the demand ``ref[0]`` [N m] and the engaged ``gear`` (QP, traverse law or pass-through)."""
+        u = self._output(t, y, ref, gear)
+        if self.delay > 0:
+            self._cmds.append(u)
+            del self._cmds[:-self.delay]
+        return u
+
+    def _delayed_start(self, e, xi):
+        """The estimate propagated over the commands still in the actuator path (horizon.delay samples of
+        H_m in contact), and the last of them: where the QP's first move will act, and the torque before it."""
+        x = xi
+        for u in self._cmds:
+            x = e["F"] @ x + e["G"] * u + e["c"]
+        return x, self._cmds[-1]
+
+    def _output(self, t, y, ref, gear=1):
+        T_d = float(np.atleast_1d(ref)[0])
+        lo, hi = self.bounds(y[0])
+        g = None if gear is None else int(gear)
+        why = None
+        if g not in self.qps:
+            why = "pass-through (no MPC in this gear)"
+            self._locked = 0
+        elif (abs(float(y[0]) - self.est[g]["r"] * float(y[1]))
+              > (self.release_speed if self._gear == g else self.slip_speed)
+              and not (self._gear == g and self._side == 0 and self._gap_run < self.gap_samples_max)):
+            # (in the gap the engine runs ahead of the wheels by design, r * traverse_speed at the engine:
+            # that is a slip only when the traverse takes far longer than the gap should)
+            why = "pass-through (clutch slipping)"
+            self._locked = 0
+        else:
+            self._locked = self._locked + 1 if self._locked_gear == g else 1
+            self._locked_gear = g
+            if self._locked < self.engage_samples:
+                why = "pass-through (clutch engaging)"
+        if why is not None:
+            self._gear = None
+            self._xi = None
+            u = min(max(T_d, lo), hi)
+            self._record(t, g, u, lo, hi, T_d, why, 0, 0.0, False)
+            return u
+        up = min(max(T_d if self._u_prev is None else self._u_prev, lo), hi)
+        if self._gear != g:   # (re)start the estimator in this gear
+            self._xi_pred = self.quasi_static_estimate(g, y, up, self.road_load(float(y[1])))
+            self._gear = g
+        e = self.est[g]
+        xp = self._xi_pred
+        M = e["M_gap"] if self._side == 0 else e["M"]
+        self._xi = xi = xp + M @ (np.asarray(y, float)[:2] - xp[1:3])
+        if self.gap_mode:
+            self._backlash_transitions()
+            self._gap_run = self._gap_run + 1 if self._side == 0 else 0
+            if self._side == 0:
+                self.n_gap_samples += 1
+                u = self._traverse(g, y, T_d, lo, hi, up)
+                self._record(t, g, u, lo, hi, T_d, GAP_STATUS, 0, 0.0, False)
+                return u
+        xq = xi
+        if self.delay > 0 and len(self._cmds) == self.delay:
+            xq, up = self._delayed_start(e, xi)
+            up = min(max(up, lo), hi)
+        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d, up, y[0], (lo, hi))
+        self.n_solves += 1
+        self.solve_status_counts[name] = self.solve_status_counts.get(name, 0) + 1
+        fb = not (st == OSQP_SOLVED and math.isfinite(u0))
+        if fb:
+            self.n_fallbacks += 1
+            u0 = T_d   # the safe torque: the rate-limited demand (clipped just below)
+        u = min(max(u0, max(lo, up - self.du_max)), min(hi, up + self.du_max))
+        self._record(t, g, u, lo, hi, T_d, name, it, us, fb)
+        return u
+
+    def update(self, u_applied):
+        """Feed the torque actually applied over the sample (after saturation / delay) to the estimator."""
+        ua = float(u_applied)
+        self._u_prev = ua
+        if self._gear is not None and self._xi is not None:
+            e = self.est[self._gear]
+            if self._side == 0:
+                self._xi_pred = e["F_gap"] @ self._xi + e["G_gap"] * ua + e["c_gap"]
+            else:
+                self._xi_pred = e["F"] @ self._xi + e["G"] * ua + e["c"]
+
+    def step(self, t, y, ref, gear=1):
+        """:meth:`output` then :meth:`update` with the command itself; returns the command [N m]."""
+        u = self.output(t, y, ref, gear)
+        self.update(u)
+        return u
+
+    # -- diagnostics ---------------------------------------------------------
+    def _record(self, t, g, u, lo, hi, T_d, status, it, us, fb):
+        L = self._log
+        L["t"].append(float(t))
+        L["gear"].append(-99 if g is None else g)
+        L["u"].append(u)
+        L["lo"].append(lo)
+        L["hi"].append(hi)
+        L["demand"].append(T_d)
+        L["status"].append(status)
+        L["iter"].append(it)
+        L["solve_us"].append(us)
+        L["fallback"].append(fb)
+
+    def history(self) -> dict:
+        """Per sample since :meth:`reset`: t, gear, command u, bounds lo / hi, demand, solver status (strings;
+        "pass-through (...)" or "gap traverse" where no QP was solved), iterations, time of update + solve [us]
+        and fallback flag, as numpy arrays (status as a list); ``mpc`` flags the samples with a QP solve,
+        ``gap`` those of the backlash traverse law."""
+        out = {k: np.asarray(v) for k, v in self._log.items() if k != "status"}
+        out["status"] = list(self._log["status"])
+        out["gap"] = np.array([st == GAP_STATUS for st in self._log["status"]], bool)
+        out["mpc"] = np.array([not (st.startswith("pass-through") or st == GAP_STATUS) for st in self._log["status"]],
+                              bool)
+        return out
+
+    def estimate(self):
+        """The current corrected estimate (alpha_t, omega_e, omega_v, T_load), or None."""
+        return None if self._xi is None else self._xi.copy()
+
+
+def controller_from_gains(data: dict) -> MPCController:
+    """The MPC controller of a gain file (the QPs rebuilt deterministically from its model, weights, limits).
+
+    Parameters
+    ----------
+    data : dict
+        The MPC gain-file content.
+
+    Returns
+    -------
+    MPCController
+        The controller, sample time ``dt`` [s], torque bounds [N m].
+
+    Raises
+    ------
+    InputError
+        When the file is of another kind, lacks a key, or its settings do not validate.
+    """
+    if data.get("kind") != KIND:
+        raise InputError(f"kind: gain file is a {data.get('kind')!r} file, not 'mpc'; fix: load it with its own kind")
+    for key in ("model", "limits", "gears"):
+        if key not in data:
+            raise InputError(f"{key}: missing key in MPC gain file; fix: re-run drivesynth design mpc")
+    return MPCController(data)
