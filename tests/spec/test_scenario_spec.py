@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from drivesynth.base.errors import SpecError
 from drivesynth.spec import (
@@ -272,9 +273,11 @@ def test_initial_omega_e_kinematic(tmp_path: Path, vehicle) -> None:
     sc = load_scenario(write(tmp_path, BASE))
     w = 30.0 / 3.6 / vehicle.tire.R_eff * 1.81 * 4.06
     assert sc.initial_omega_e(vehicle) == pytest.approx(w)
-    ok = load_scenario(write(tmp_path, edit(r'^clutch = "close"', f'clutch = "close"\nomega_e = {w * 1.005}'), "ok.toml"))
+    ok = load_scenario(write(tmp_path, edit(r'^clutch = "close"', f'clutch = "close"\nomega_e = {w * 1.005}'),
+                             "ok.toml"))
     ok.apply_to(vehicle)
-    bad = load_scenario(write(tmp_path, edit(r'^clutch = "close"', f'clutch = "close"\nomega_e = {w * 1.02}'), "bad.toml"))
+    bad = load_scenario(write(tmp_path, edit(r'^clutch = "close"', f'clutch = "close"\nomega_e = {w * 1.02}'),
+                              "bad.toml"))
     with pytest.raises(SpecError, match=r"initial\.omega_e: differs by more than 1 %"):
         bad.apply_to(vehicle)
 
@@ -285,5 +288,5 @@ def test_scenario_is_frozen_and_hashed(tmp_path: Path) -> None:
     assert a.spec_hash == b.spec_hash
     c = load_scenario(write(tmp_path, edit(r"^slope = 5", "slope = 6"), "c.toml"))
     assert c.spec_hash != a.spec_hash
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         a.scenario.dt = 0.2  # type: ignore[misc]

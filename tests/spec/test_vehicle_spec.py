@@ -8,6 +8,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from drivesynth.base.errors import InputError, SpecError
 from drivesynth.spec import Scenario, Vehicle, default_vehicle_path, load_any, load_vehicle
@@ -104,7 +105,7 @@ def test_every_default_value_has_a_source_label() -> None:
 
 def test_vehicle_is_frozen() -> None:
     veh = load_vehicle(DEFAULT)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         veh.engine.J_e = 1.0  # type: ignore[misc]
 
 

@@ -8,10 +8,10 @@ import pytest
 from verify_helpers import SMALL, write
 
 from drivesynth.base.errors import SpecError
+from drivesynth.cli import main
 from drivesynth.spec import campaign_path, load_campaign, load_requirements
 from drivesynth.spec.common import repo_root
 from drivesynth.verify.cases import expand, sample_seed
-from drivesynth.cli import main
 from drivesynth.verify.verdicts import check_requirements
 
 REQS = repo_root() / "specs" / "requirements" / "default.toml"

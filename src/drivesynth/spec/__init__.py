@@ -52,20 +52,31 @@ from drivesynth.spec.vehicle import (
 )
 
 
-def load_any(path: str | os.PathLike[str]):
+def load_any(path: str | os.PathLike[str]) -> Vehicle | Scenario | Campaign | Requirements:
     """Load any spec by its top-level tables.
 
     A vehicle spec has an [engine] table, a scenario spec a [scenario] table,
     a campaign a [campaign] table, a requirements file [[requirement]] tables.
+
+    Parameters
+    ----------
+    path : str or path
+        The spec ``.toml`` file.
+
+    Returns
+    -------
+    Vehicle, Scenario, Campaign or Requirements
+        The validated spec (a campaign resolved).
+
+    Raises
+    ------
+    SpecError
+        If the file is none of these, or on the first problem in it.
     """
     data = read_toml(path)
     if "campaign" in data and "engine" not in data and "scenario" not in data:
-        from drivesynth.spec.campaign import load_campaign
-
         return load_campaign(path)
     if ("requirement" in data or "requirements" in data) and "engine" not in data and "scenario" not in data:
-        from drivesynth.spec.requirements import load_requirements
-
         return load_requirements(path)
     has_engine, has_scenario = "engine" in data, "scenario" in data
     if has_engine and not has_scenario:

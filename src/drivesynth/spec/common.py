@@ -1,14 +1,15 @@
-"""Shared machinery for the TOML spec loaders.
+"""Shared machinery for the TOML spec loaders: scalar types, models, validator checks, files.
 
-Everything a user can get wrong in a spec file ends up as one
+pydantic does the validation (strict scalar types, ``extra='forbid'``,
+frozen models); every problem ends up as one
 :class:`drivesynth.base.errors.SpecError` whose message is a single line::
 
     <file>: <dotted.key>: <what is wrong> (got <value>); fix: <how to fix>
 
-pydantic does the validation (strict scalar types, ``extra='forbid'``,
-frozen models); :func:`validate_model` turns the first pydantic error into
-that line. Field descriptions (``Field(description=...)``) say what a value
-is and in which unit; the fix hints are built from them.
+built by :mod:`drivesynth.spec.messages` (:func:`spec_error`,
+:func:`validate_model`, re-exported here). Field descriptions
+(``Field(description=...)``) say what a value is and in which unit; the fix
+hints are built from them.
 
 Loading never writes anything: files are only read.
 """
@@ -18,13 +19,10 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
-import math
 import operator
 import os
 import re
 import tomllib
-import types
-import typing
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Self
@@ -37,12 +35,20 @@ from pydantic import (
     Field,
     PrivateAttr,
     Strict,
-    ValidationError,
 )
-from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
-from drivesynth.base.errors import SpecError
+from drivesynth.spec.messages import (
+    NOTHING,
+    TAG_PREFIX,
+    _key,
+    _Raw,
+    _submodels,
+    dotted,
+    fmt_value,
+    spec_error,
+    validate_model,
+)
 
 # --------------------------------------------------------------------------
 # Scalar types. Strict: no str -> number coercion, bools are not numbers,
@@ -54,9 +60,6 @@ Pos = Annotated[Num, Field(gt=0)]
 NonNeg = Annotated[Num, Field(ge=0)]
 Int = Annotated[int, Strict()]
 Str = Annotated[str, Strict()]
-
-#: Discriminator tags used for "number or table" inputs; stripped from key paths.
-TAG_PREFIX = "<"
 
 
 class SpecModel(BaseModel):
@@ -75,12 +78,52 @@ def problem(
 ) -> PydanticCustomError:
     """A validation problem with its own message and fix hint.
 
-    ``key`` (relative to the location where it is raised, e.g. ``"mu_s"`` from a
-    section-level check, or ``("friction_torque", 2)``) is appended to the error location.
-    ``fix`` may contain ``{desc}``, replaced by the field description.
+    Parameters
+    ----------
+    msg : str
+        What is wrong, e.g. ``"must be > idle_speed = 73.41"``.
+    fix : str
+        How to fix it; may contain ``{desc}``, replaced by the field description.
+    got : Any, optional
+        The offending value, shown in the message (a ``_Raw`` text as is).
+    key : str or tuple of (str or int), optional
+        Appended to the error location, relative to where it is raised (e.g. ``"mu_s"``
+        from a section-level check, or ``("friction_torque", 2)``).
+
+    Returns
+    -------
+    PydanticCustomError
+        To be raised inside a validator; :func:`validate_model` turns it into the one-line message.
     """
     ctx = {"msg": msg, "fix": fix, "got": got, "key": key}
     return PydanticCustomError("spec", "{msg}", ctx)
+
+
+def forbid_unknown(v: Any, model: type[SpecModel], table: str) -> None:
+    """An unknown key in an inline table, reported with the allowed keys (before validation).
+
+    Parameters
+    ----------
+    v : Any
+        The raw value of the table (anything but a dict passes).
+    model : type of SpecModel
+        The model the table is validated as; its field names and aliases are the allowed keys.
+    table : str
+        How the table is named in the fix hint, e.g. ``"a distribution"``.
+
+    Raises
+    ------
+    PydanticCustomError
+        A :func:`problem` naming the first unknown key, with the closest allowed key if there is one.
+    """
+    if isinstance(v, dict):
+        for k in v:
+            if k not in model.model_fields and not any(f.alias == k for f in model.model_fields.values()):
+                allowed = [f.alias or n for n, f in model.model_fields.items()]
+                close = difflib.get_close_matches(str(k), allowed, n=1)
+                hint = f"did you mean {close[0]}? " if close else ""
+                raise problem("unknown key", f"{hint}remove it or rename it; allowed keys in {table}: "
+                              f"{', '.join(allowed)}", got=v[k], key=str(k))
 
 
 def list_check(
@@ -91,7 +134,24 @@ def list_check(
     decreasing: bool = False,
     first: float | None = None,
 ) -> AfterValidator:
-    """Length / ordering checks for a tuple field, as an ``AfterValidator``."""
+    """Length / ordering checks for a tuple field, as an ``AfterValidator``.
+
+    Parameters
+    ----------
+    n : int, optional
+        The exact number of entries.
+    min_n : int, optional
+        The least number of entries.
+    increasing, decreasing : bool, optional
+        The entries must be strictly increasing / decreasing.
+    first : float, optional
+        The value the first entry must have (in the unit of the field).
+
+    Returns
+    -------
+    AfterValidator
+        For ``Annotated[tuple[...], list_check(...)]``.
+    """
 
     def check(v: Sequence[float]) -> Sequence[float]:
         if n is not None and len(v) != n:
@@ -136,15 +196,46 @@ _ORDER = {">": operator.gt, "<": operator.lt, "<=": operator.le}
 
 
 def require_order(model: BaseModel, key: str, op: str, other: str, fix: str) -> None:
-    """In a model validator: field ``key`` must be ``op`` (``">"``, ``"<"``, ``"<="``)
-    field ``other``; else ``<key>: must be <op> <other> = <value>``."""
+    """In a model validator: field ``key`` must be ``op`` field ``other``.
+
+    Parameters
+    ----------
+    model : BaseModel
+        The model being validated.
+    key, other : str
+        The two field names (values in the same unit).
+    op : {">", "<", "<="}
+        The required order.
+    fix : str
+        The fix hint.
+
+    Raises
+    ------
+    PydanticCustomError
+        ``<key>: must be <op> <other> = <value>``.
+    """
     value, bound = getattr(model, key), getattr(model, other)
     if not _ORDER[op](value, bound):
         raise problem(f"must be {op} {other} = {fmt_value(bound)}", fix, got=value, key=key)
 
 
 def require_same_length(model: BaseModel, key: str, axis: str, fix: str) -> None:
-    """In a model validator: the list field ``key`` must have one entry per entry of ``axis``."""
+    """In a model validator: the list field ``key`` must have one entry per entry of ``axis``.
+
+    Parameters
+    ----------
+    model : BaseModel
+        The model being validated.
+    key, axis : str
+        The list field and the axis it is tabulated over.
+    fix : str
+        The fix hint.
+
+    Raises
+    ------
+    PydanticCustomError
+        If the lengths differ.
+    """
     values, ref = getattr(model, key), getattr(model, axis)
     if len(values) != len(ref):
         raise problem(
@@ -152,243 +243,6 @@ def require_same_length(model: BaseModel, key: str, axis: str, fix: str) -> None
             fix,
             got=values, key=key,
         )
-
-
-# --------------------------------------------------------------------------
-# Formatting
-# --------------------------------------------------------------------------
-
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def fmt_value(v: Any, limit: int = 80) -> str:
-    """A short, single-line, TOML-like rendering of a value."""
-    s = _fmt(v)
-    s = " ".join(s.split())  # never more than one line
-    if len(s) > limit:
-        s = s[: limit - 3] + "..."
-    return s
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(str(k))} = {_fmt(x)}" for k, x in v.items()) + "}"
-    if isinstance(v, BaseModel):
-        return _fmt(v.model_dump())
-    return repr(v)
-
-
-def _key(part: str) -> str:
-    return part if _BARE_KEY.match(part) else '"' + part + '"'
-
-
-def dotted(loc: Sequence[str | int]) -> str:
-    """``("engine", "friction_torque", 1, 3)`` -> ``engine.friction_torque[1][3]``."""
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif isinstance(part, str) and part.startswith(TAG_PREFIX):
-            continue
-        else:
-            out += ("." if out else "") + _key(part)
-    return out or "(top level)"
-
-
-def spec_error(file: str | os.PathLike[str], key: str, what: str, got: Any, fix: str) -> SpecError:
-    """Build the one-line :class:`SpecError`."""
-    got_s = got if isinstance(got, _Raw) else fmt_value(got)
-    msg = f"{file}: {key}: {what} (got {got_s}); fix: {fix}"
-    return SpecError(" ".join(msg.split()))
-
-
-class _Raw(str):
-    """A ``got`` text that is already formatted."""
-
-
-NOTHING = _Raw("nothing")
-
-
-# --------------------------------------------------------------------------
-# Walking the model tree (to find descriptions and allowed keys)
-# --------------------------------------------------------------------------
-
-
-def _submodels(annotation: Any) -> list[type[BaseModel]]:
-    """BaseModel classes reachable in an annotation (through unions, Annotated, tuples)."""
-    found: list[type[BaseModel]] = []
-
-    def walk(a: Any) -> None:
-        if isinstance(a, type) and issubclass(a, BaseModel):
-            found.append(a)
-            return
-        origin = typing.get_origin(a)
-        if origin is None and not isinstance(a, types.UnionType):
-            return
-        for arg in typing.get_args(a):
-            walk(arg)
-
-    walk(annotation)
-    return found
-
-
-def _walk(root: type[BaseModel], loc: Sequence[str | int]) -> tuple[list[type[BaseModel]], FieldInfo | None, str | None]:
-    """Follow ``loc``; return (models holding the last key, its FieldInfo, its name)."""
-    models: list[type[BaseModel]] = [root]
-    info: FieldInfo | None = None
-    name: str | None = None
-    parts = [p for p in loc if isinstance(p, str) and not p.startswith(TAG_PREFIX)]
-    for i, part in enumerate(parts):
-        holder = next((m for m in models if part in m.model_fields), None)
-        if holder is None:
-            return (models if i == len(parts) - 1 else []), None, part
-        info = holder.model_fields[part]
-        name = part
-        if i < len(parts) - 1:
-            models = _submodels(info.annotation)
-            if not models:  # a dict-valued field (e.g. plant.overrides): stop here
-                return [], info, name
-        else:
-            models = [holder]
-    return models, info, name
-
-
-def _desc(info: FieldInfo | None, name: str | None) -> str:
-    if info is not None and info.description:
-        return info.description
-    return name or "this value"
-
-
-def _table_name(loc_parent: Sequence[str | int]) -> str:
-    d = dotted(loc_parent)
-    return "the top level" if d == "(top level)" else f"[{d}]"
-
-
-def _model_class(annotation: Any) -> type[BaseModel] | None:
-    """The model class if the annotation is exactly one model (a table), else None."""
-    a = annotation
-    while typing.get_origin(a) is Annotated:
-        a = typing.get_args(a)[0]
-    if isinstance(a, type) and issubclass(a, BaseModel):
-        return a
-    return None
-
-
-def _num(x: Any) -> str:
-    if isinstance(x, float) and x.is_integer():
-        return str(int(x))
-    return str(x)
-
-
-def _describe(err: dict[str, Any], root: type[BaseModel]) -> tuple[str, str, str, Any]:
-    """(dotted key, what is wrong, fix, got) for one pydantic error."""
-    loc = list(err["loc"])
-    etype = err["type"]
-    ctx = err.get("ctx") or {}
-    got = err.get("input")
-    in_signal = any(isinstance(p, str) and p == "<number>" for p in loc)
-
-    if etype == "spec":
-        extra_key = ctx.get("key")
-        if isinstance(extra_key, tuple):
-            loc.extend(extra_key)
-        elif extra_key:
-            loc.append(extra_key)
-        key = dotted(loc)
-        models, info, name = _walk(root, loc)
-        fix = str(ctx["fix"]).replace("{desc}", _desc(info, name))
-        return key, str(ctx["msg"]), fix, ctx.get("got")
-
-    key = dotted(loc)
-    models, info, name = _walk(root, loc)
-    desc = _desc(info, name)
-    last = loc[-1] if loc else None
-    is_element = isinstance(last, int)
-    what_of = f"each entry of {desc}" if is_element else desc
-
-    if etype == "extra_forbidden":
-        allowed = list(dict.fromkeys(k for m in models for k in m.model_fields)) if models else []
-        where = "allowed top-level tables" if len(loc) == 1 else f"allowed keys in {_table_name(loc[:-1])}"
-        allowed_s = ", ".join(allowed) if allowed else "(none)"
-        close = difflib.get_close_matches(str(last), allowed, n=1)
-        hint = f"did you mean {close[0]}? " if close else ""
-        return key, "unknown key", f"{hint}remove it or rename it; {where}: {allowed_s}", got
-    if etype == "missing":
-        table = _table_name(loc[:-1])
-        sub_model = _model_class(info.annotation) if info is not None else None
-        if sub_model is not None:
-            keys = ", ".join(sub_model.model_fields)
-            return key, "missing key", f"add a [{key}] table with the keys {keys}", NOTHING
-        if _submodels(info.annotation if info is not None else None):
-            return (key, "missing key",
-                    f"add {_key(str(last))} = ... to {table}: {desc}, a constant or a table "
-                    "{t = [...], value = [...]}", NOTHING)
-        return key, "missing key", f"add {_key(str(last))} = ... to {table}: {desc}", NOTHING
-    if in_signal and etype in ("float_type", "int_type", "finite_number"):
-        if etype == "finite_number":
-            return key, "must be a finite number", f"replace nan/inf by a finite value for {desc}", got
-        kind = "an integer" if etype == "int_type" else "a number"
-        return (
-            key,
-            f"must be {kind} (a constant) or a table {{t = [...], value = [...]}}",
-            f"give {desc} as a constant like 0 or as an inline table "
-            f"{{t = [0.0, 1.0], value = [..., ...]}}",
-            got,
-        )
-    if etype in ("float_type", "float_parsing"):
-        extra = ", not a boolean" if isinstance(got, bool) else ""
-        return key, f"must be a number{extra}", f"give {what_of} as a plain number without quotes", got
-    if etype in ("int_type", "int_parsing", "int_from_float"):
-        extra = ", not a boolean" if isinstance(got, bool) else ""
-        return key, f"must be an integer{extra}", f"give {what_of} as a whole number without decimal point", got
-    if etype == "finite_number":
-        return key, "must be a finite number (nan and inf are not allowed)", f"give {what_of} as a finite number", got
-    if etype == "greater_than":
-        gt = ctx.get("gt")
-        fix = f"give {what_of} as a positive number" if gt == 0 else f"give {what_of} greater than {_num(gt)}"
-        return key, f"must be > {_num(gt)}", fix, got
-    if etype == "greater_than_equal":
-        ge = ctx.get("ge")
-        fix = f"give {what_of} as a number >= 0 (zero allowed)" if ge == 0 else f"give {what_of} as a number >= {_num(ge)}"
-        return key, f"must be >= {_num(ge)}", fix, got
-    if etype == "less_than":
-        return key, f"must be < {_num(ctx.get('lt'))}", f"give {what_of} smaller than {_num(ctx.get('lt'))}", got
-    if etype == "less_than_equal":
-        return key, f"must be <= {_num(ctx.get('le'))}", f"give {what_of} as a number <= {_num(ctx.get('le'))}", got
-    if etype in ("string_type", "string_sub_type"):
-        return key, "must be a string", f'give {desc} as text in double quotes, like "..."', got
-    if etype == "literal_error":
-        exp = ctx.get("expected", "")
-        return key, f"must be {exp}", f"use {exp} for {desc}", got
-    if etype in ("tuple_type", "list_type"):
-        return key, "must be a list", f"give {desc} as a list [a, b, ...]", got
-    if etype in ("model_type", "model_attributes_type", "dict_type"):
-        return key, "must be a table", f"write {key} as a [{key}] table or an inline table {{ ... }}", got
-    return key, str(err.get("msg", "invalid value")), f"check {desc}", got
-
-
-def validate_model(cls: type[BaseModel], data: Any, file: str | os.PathLike[str]) -> Any:
-    """``cls.model_validate(data)``, with any ValidationError turned into a one-line SpecError."""
-    try:
-        return cls.model_validate(data)
-    except ValidationError as exc:
-        errs = exc.errors(include_url=False)
-        # An unknown key is usually a misspelt one: report it before the "missing key" it causes.
-        first = next((e for e in errs if e["type"] == "extra_forbidden"), errs[0])
-        key, what, fix, got = _describe(first, cls)
-        raise spec_error(file, key, what, got, fix) from None
 
 
 # --------------------------------------------------------------------------
@@ -410,7 +264,25 @@ class SpecDocument(SpecModel):
 
     @classmethod
     def from_dict(cls, data: Any, source: str | os.PathLike[str] = "<memory>") -> Self:
-        """Validate a parsed TOML document; SpecError on any problem."""
+        """Validate a parsed TOML document.
+
+        Parameters
+        ----------
+        data : Any
+            The parsed TOML document.
+        source : str or path, optional
+            The file it came from (errors name it).
+
+        Returns
+        -------
+        SpecDocument
+            The validated, immutable document.
+
+        Raises
+        ------
+        SpecError
+            On any problem.
+        """
         return cls._validated(data, source, source)
 
     @classmethod
@@ -424,6 +296,7 @@ class SpecDocument(SpecModel):
 
     @property
     def source(self) -> str:
+        """The file the document came from (``"<memory>"`` if none)."""
         return self._source
 
     def __eq__(self, other: object) -> bool:
@@ -433,6 +306,7 @@ class SpecDocument(SpecModel):
         return type(self) is type(other) and self.__dict__ == other.__dict__
 
     def __hash__(self) -> int:
+        """The hash of :attr:`spec_hash` (content only)."""
         return hash(self.spec_hash)
 
     def canonical_json(self) -> str:
@@ -441,6 +315,7 @@ class SpecDocument(SpecModel):
 
     @property
     def spec_hash(self) -> str:
+        """The sha256 of :meth:`canonical_json`, as 64 hex digits."""
         if self._hash is None:
             self._hash = hashlib.sha256(self.canonical_json().encode("utf-8")).hexdigest()
         return self._hash
@@ -455,7 +330,23 @@ _AT_END = re.compile(r"\s*\(at end of document\)\s*$")
 
 
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read and parse a TOML file; every failure is a one-line SpecError."""
+    """Read and parse a TOML file.
+
+    Parameters
+    ----------
+    path : str or path
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        The parsed document.
+
+    Raises
+    ------
+    SpecError
+        One line for every failure: missing, unreadable, not UTF-8, a TOML syntax error (with its line).
+    """
     p = Path(path)
     label = str(path)
     try:
@@ -506,8 +397,14 @@ SCENARIOS_REL = Path("specs") / "scenarios"
 
 
 def repo_root() -> Path | None:
-    """The repository root: the first parent of this file holding specs/vehicles/default.toml,
-    else ``$DRIVESYNTH_ROOT`` if it holds it, else None."""
+    """The repository root.
+
+    Returns
+    -------
+    Path or None
+        The first parent of this file holding specs/vehicles/default.toml, else ``$DRIVESYNTH_ROOT``
+        if it holds it, else None.
+    """
     here = Path(__file__).resolve()
     for parent in here.parents:
         if (parent / DEFAULT_VEHICLE_REL).is_file():
@@ -519,6 +416,23 @@ def repo_root() -> Path | None:
 
 
 def require_root(what: str) -> Path:
+    """The repository root, or a SpecError saying it cannot be found.
+
+    Parameters
+    ----------
+    what : str
+        What the root is needed for, for the message (e.g. ``"specs/vehicles/default.toml"``).
+
+    Returns
+    -------
+    Path
+        The repository root (see :func:`repo_root`).
+
+    Raises
+    ------
+    SpecError
+        If there is none; the fix is to set ``DRIVESYNTH_ROOT``.
+    """
     root = repo_root()
     if root is None:
         raise spec_error(
@@ -538,7 +452,28 @@ def apply_dotted(
 ) -> dict[str, Any]:
     """Replace dotted keys (``"semi_axle.alpha_backlash"``) in a nested dict in place.
 
-    Unknown keys raise SpecError; the result still has to be validated.
+    Parameters
+    ----------
+    data : dict
+        The nested dict (a ``model_dump(mode="json")``), changed in place.
+    overrides : dict
+        Dotted keys and their new values (in the SI unit of each key).
+    root : type of BaseModel
+        The model ``data`` is a dump of; its fields are the allowed keys.
+    file : str
+        The label errors name.
+    key_prefix : str, optional
+        Prepended to the dotted key in the messages (e.g. ``"plant.overrides."``).
+
+    Returns
+    -------
+    dict
+        ``data``; it still has to be validated.
+
+    Raises
+    ------
+    SpecError
+        For an unknown key, a key naming a whole table or a key below a value.
     """
     for dkey, value in overrides.items():
         parts = dkey.split(".")
@@ -563,7 +498,8 @@ def apply_dotted(
                         f"override one value, e.g. {dkey}.{next(iter(sub.model_fields))}",
                     )
                 old = node.get(part)
-                if isinstance(old, int) and not isinstance(old, bool) and isinstance(value, float) and value.is_integer():
+                if (isinstance(old, int) and not isinstance(old, bool)
+                        and isinstance(value, float) and value.is_integer()):
                     value = int(value)
                 node[part] = value
             else:
@@ -579,6 +515,10 @@ def apply_dotted(
 
 
 __all__ = [
+    "DEFAULT_VEHICLE_REL",
+    "NOTHING",
+    "SCENARIOS_REL",
+    "TAG_PREFIX",
     "Int",
     "NonNeg",
     "Num",
@@ -589,11 +529,13 @@ __all__ = [
     "apply_dotted",
     "dotted",
     "fmt_value",
+    "forbid_unknown",
     "list_check",
     "problem",
     "read_toml",
     "repo_root",
     "require_order",
+    "require_root",
     "require_same_length",
     "spec_error",
     "validate_model",

@@ -28,12 +28,12 @@ import difflib
 import os
 import re
 from collections.abc import Callable, Iterable
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Discriminator, Field, Tag, model_validator
 
-from drivesynth.spec.common import Num, SpecDocument, SpecModel, Str, _Raw, problem, read_toml, spec_error
 from drivesynth.spec.campaign import SCENARIO_CLASSES, ScenarioClass
+from drivesynth.spec.common import Num, SpecDocument, SpecModel, Str, _Raw, problem, read_toml, spec_error
 
 _ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
@@ -56,10 +56,11 @@ class Requirement(SpecModel):
     classes: Annotated[tuple[ScenarioClass, ...], Field(min_length=1)] | None = Field(
         default=None, description=f"the scenario classes it applies to ({', '.join(SCENARIO_CLASSES)}); default all")
     controllers: Annotated[
-        Union[Annotated[Literal["all", "open_loop", "closed_loop"], Tag("<group>")],
-              Annotated[tuple[Str, ...], Field(min_length=1), Tag("<list>")]],
+        Annotated[Literal["all", "open_loop", "closed_loop"], Tag("<group>")]
+        | Annotated[tuple[Str, ...], Field(min_length=1), Tag("<list>")],
         Discriminator(lambda v: "<list>" if isinstance(v, (list, tuple)) else "<group>"),
-    ] = Field(default="all", description='the controllers it applies to: "all", "open_loop", "closed_loop" or a list of names')
+    ] = Field(default="all",
+              description='the controllers it applies to: "all", "open_loop", "closed_loop" or a list of names')
     nan: Literal["fail", "pass"] = Field(
         default="fail", description='the verdict on a case whose index is undefined (NaN): "fail" or "pass"')
     rationale: Str = Field(default="", description="why the threshold has this value")
@@ -77,13 +78,31 @@ class Requirement(SpecModel):
 
     @property
     def sense(self) -> str:
+        """``"max"`` or ``"min"``: which side of the threshold passes."""
         return "max" if self.max is not None else "min"
 
     @property
     def threshold(self) -> float:
+        """The threshold, in the unit of the index (:data:`drivesynth.verify.catalogue.INDEX_UNITS`)."""
         return float(self.max if self.max is not None else self.min)  # type: ignore[arg-type]
 
     def applies_to(self, scenario_class: str, controller: str, controller_kind: str) -> bool:
+        """Whether the requirement judges a case.
+
+        Parameters
+        ----------
+        scenario_class : str
+            The case's scenario class (one of ``SCENARIO_CLASSES``).
+        controller : str
+            The case's controller name.
+        controller_kind : str
+            Its kind (``"open_loop"`` or any closed-loop kind).
+
+        Returns
+        -------
+        bool
+            True if both the class and the controller are selected.
+        """
         if self.classes is not None and scenario_class not in self.classes:
             return False
         c = self.controllers
@@ -115,10 +134,24 @@ class Requirements(SpecDocument):
 
     @property
     def name(self) -> str:
+        """The name of the requirement set."""
         return self.requirements.name
 
     def check_indices(self, known: Iterable[str], is_known: Callable[[str], bool] | None = None) -> None:
-        """SpecError naming ``requirement[i].index`` for an index that is not a known column."""
+        """Check that every requirement's index is a known column.
+
+        Parameters
+        ----------
+        known : iterable of str
+            The known index names (the columns of indices.csv).
+        is_known : callable, optional
+            Accepts further names (e.g. the per-event columns ``e<k>.<key>``).
+
+        Raises
+        ------
+        SpecError
+            Naming ``requirement[i].index``, with the closest known name if there is one.
+        """
         known = list(known)
         for i, r in enumerate(self.requirement):
             ok = r.index in known or (is_known is not None and is_known(r.index))
@@ -126,10 +159,24 @@ class Requirements(SpecDocument):
                 close = difflib.get_close_matches(r.index, known, n=1)
                 hint = f"did you mean {close[0]}? " if close else ""
                 raise spec_error(self.source, f"requirement[{i}].index", "unknown index", r.index,
-                                 f"{hint}use a column of indices.csv, e.g. {', '.join(known[:8])} (docs/verification.md)")
+                                 f"{hint}use a column of indices.csv, e.g. {', '.join(known[:8])} "
+                                 "(docs/verification.md)")
 
     def check_controllers(self, names: Iterable[str], file_for_error: str | None = None) -> None:
-        """SpecError for a requirement naming a controller that the campaign does not have."""
+        """Check that every controller a requirement names is one of the campaign's.
+
+        Parameters
+        ----------
+        names : iterable of str
+            The campaign's controller names.
+        file_for_error : str, optional
+            The campaign file, named in the message.
+
+        Raises
+        ------
+        SpecError
+            Naming ``requirement[i].controllers[j]``.
+        """
         names = list(names)
         for i, r in enumerate(self.requirement):
             if isinstance(r.controllers, tuple):
@@ -142,7 +189,23 @@ class Requirements(SpecDocument):
 
 
 def load_requirements(path: str | os.PathLike[str]) -> Requirements:
-    """Load and validate a requirements TOML file."""
+    """Load and validate a requirements TOML file.
+
+    Parameters
+    ----------
+    path : str or path
+        The requirements ``.toml`` file.
+
+    Returns
+    -------
+    Requirements
+        The validated requirements (index names are checked later, by the verification).
+
+    Raises
+    ------
+    SpecError
+        A one-line message naming the file and key of the first problem.
+    """
     data = read_toml(path)
     if "requirements" not in data:
         raise spec_error(path, "requirements", "missing key: not a requirements spec", _Raw("no [requirements] table"),

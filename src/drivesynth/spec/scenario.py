@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
@@ -49,6 +49,7 @@ TempNum = Annotated[Num, Field(ge=-40, le=150)]
 
 
 def _integer_ratio(num: float, den: float) -> int | None:
+    """``num / den`` if it is a whole number >= 1 (to :data:`RATIO_RTOL`), else None."""
     r = num / den
     k = round(r)
     if k >= 1 and abs(r - k) <= RATIO_RTOL * r:
@@ -120,6 +121,8 @@ class Initial(SpecModel):
 
 
 class InputTable(SpecModel):
+    """A time table of one input: ``{t = [...], value = [...], interp = "linear" | "step"}`` (t in s)."""
+
     t: Annotated[tuple[NonNeg, ...], list_check(min_n=1, increasing=True)] = Field(
         description="the table times in s (strictly increasing, from t >= 0)"
     )
@@ -134,26 +137,38 @@ class InputTable(SpecModel):
 
 
 class TeTable(InputTable):
+    """A table of the engine torque T_e in N m."""
+
     value: tuple[Num, ...] = Field(description="the engine torque values in N m")
 
 
 class PClutchTable(InputTable):
+    """A table of the clutch pressure P_clutch in Pa."""
+
     value: tuple[NonNeg, ...] = Field(description="the clutch pressure values in Pa (>= 0)")
 
 
 class SlopeTable(InputTable):
+    """A table of the road slope in percent."""
+
     value: tuple[SlopeNum, ...] = Field(description="the road slope values in percent (-30 to 30)")
 
 
 class TBrakeTable(InputTable):
+    """A table of the brake torque T_brake in N m."""
+
     value: tuple[NonNeg, ...] = Field(description="the brake torque values in N m (>= 0)")
 
 
 class TEngineTable(InputTable):
+    """A table of the engine temperature t_engine in degC."""
+
     value: tuple[TempNum, ...] = Field(description="the engine temperature values in degC (-40 to 150)")
 
 
 class GearTable(InputTable):
+    """A table of the gear lever position (-1..5), held between breakpoints."""
+
     value: tuple[GearInt, ...] = Field(description="the gear lever positions (integers -1..5)")
     interp: Literal["step"] = Field(
         default="step", description='the interpolation; gear changes are discrete, only "step" is allowed'
@@ -161,12 +176,14 @@ class GearTable(InputTable):
 
 
 def _is_table(v: Any) -> str:
+    """The discriminator tag of an input: ``"<table>"`` or ``"<number>"``."""
     return "<table>" if isinstance(v, (dict, InputTable)) else "<number>"
 
 
 def _signal(number_type: Any, table: type[InputTable]) -> Any:
+    """The annotation of an input that is a constant of ``number_type`` or a ``table``."""
     return Annotated[
-        Union[Annotated[number_type, Tag("<number>")], Annotated[table, Tag("<table>")]],
+        Annotated[number_type, Tag("<number>")] | Annotated[table, Tag("<table>")],
         Discriminator(_is_table),
     ]
 
@@ -213,6 +230,20 @@ def sample_signal(sig: float | int | InputTable, t: np.ndarray, tol: float = 0.0
     linear interpolation; ``"step"``: previous-value hold, where a sample within
     ``tol`` of a breakpoint counts as at the breakpoint (guards against t = k*dt
     landing a rounding error before it).
+
+    Parameters
+    ----------
+    sig : float, int or InputTable
+        The input: a constant or a table (values in the unit of the input).
+    t : numpy.ndarray
+        The times in s.
+    tol : float, optional
+        The breakpoint tolerance of a step table in s.
+
+    Returns
+    -------
+    numpy.ndarray
+        The input at ``t`` (float), in the unit of the input.
     """
     t = np.asarray(t, dtype=float)
     if not isinstance(sig, InputTable):
@@ -242,18 +273,22 @@ class Scenario(SpecDocument):
 
     @property
     def name(self) -> str:
+        """The scenario name."""
         return self.scenario.name
 
     @property
     def duration(self) -> float:
+        """The simulated time in s."""
         return self.scenario.duration
 
     @property
     def dt(self) -> float:
+        """The input sample time in s."""
         return self.scenario.dt
 
     @property
     def output_dt(self) -> float:
+        """The output sample time in s."""
         return self.scenario.output_dt
 
     @property
@@ -269,7 +304,21 @@ class Scenario(SpecDocument):
     # -- inputs ------------------------------------------------------------
 
     def inputs_at(self, t: np.ndarray | float, tol: float | None = None) -> dict[str, np.ndarray]:
-        """Every input at the times ``t`` (s). ``gear`` is int64; slope is in percent."""
+        """Every input at the times ``t``.
+
+        Parameters
+        ----------
+        t : numpy.ndarray or float
+            The times in s.
+        tol : float, optional
+            The breakpoint tolerance of step tables in s; default 1e-9 dt.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            By input name (:data:`INPUT_NAMES`): T_e (N m), t_engine (degC), T_brake (N m),
+            slope (percent), P_clutch (Pa), gear (int64).
+        """
         t_arr = np.atleast_1d(np.asarray(t, dtype=float))
         tol = 1e-9 * self.scenario.dt if tol is None else tol
         out: dict[str, np.ndarray] = {}
@@ -279,11 +328,19 @@ class Scenario(SpecDocument):
         return out
 
     def sample_inputs(self, n_samples: int | None = None) -> dict[str, np.ndarray]:
-        """Inputs at t_k = k * dt, k = 0..n_samples-1 (default n_samples = round(duration/dt)).
+        """Inputs at t_k = k * dt, k = 0..n_samples-1.
 
-        Keys: T_e (N m), t_engine (degC), T_brake (N m), slope (percent),
-        P_clutch (Pa), gear (int64). Times come from an integer counter, never from
-        accumulating dt.
+        Times come from an integer counter, never from accumulating dt.
+
+        Parameters
+        ----------
+        n_samples : int, optional
+            The number of samples; default round(duration / dt).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            T_e (N m), t_engine (degC), T_brake (N m), slope (percent), P_clutch (Pa), gear (int64).
         """
         n = self.n_samples if n_samples is None else int(n_samples)
         k = np.arange(n, dtype=np.int64)
@@ -292,7 +349,18 @@ class Scenario(SpecDocument):
     # -- combining with a vehicle -----------------------------------------
 
     def kinematic_omega_e(self, vehicle: Vehicle) -> float | None:
-        """Engine speed (rad/s) locked to the initial vehicle speed; None in neutral."""
+        """The engine speed locked to the initial vehicle speed.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle (gear ratios, final drive, tire radius).
+
+        Returns
+        -------
+        float or None
+            The engine speed in rad/s; None in neutral.
+        """
         g = self.initial.gear
         if g == 0:
             return None
@@ -300,7 +368,18 @@ class Scenario(SpecDocument):
         return vehicle.gear_ratio(g) * vehicle.gearbox.tau_diff * omega_w
 
     def initial_omega_e(self, vehicle: Vehicle) -> float:
-        """The initial engine speed: ``initial.omega_e`` if given, else the kinematic value."""
+        """The initial engine speed: ``initial.omega_e`` if given, else the kinematic value.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle.
+
+        Returns
+        -------
+        float
+            The engine speed in rad/s.
+        """
         if self.initial.omega_e is not None:
             return self.initial.omega_e
         w = self.kinematic_omega_e(vehicle)
@@ -308,8 +387,24 @@ class Scenario(SpecDocument):
         return w
 
     def apply_to(self, vehicle: Vehicle) -> Vehicle:
-        """The vehicle with this scenario's [plant] overrides applied (validated), after
-        checking the initial state against it."""
+        """The vehicle with this scenario's [plant] overrides applied, after checking the initial state against it.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle.
+
+        Returns
+        -------
+        Vehicle
+            The vehicle with the overrides (validated; ``vehicle`` itself without overrides).
+
+        Raises
+        ------
+        SpecError
+            If an override is invalid, or with a closed clutch the engine would turn backwards or
+            ``initial.omega_e`` differs by more than 1 % from the locked engine speed.
+        """
         veh = vehicle.model_copy_with(
             dict(self.plant.overrides),
             label=f"{self.source} (plant.overrides on {vehicle.source})",
@@ -339,7 +434,23 @@ class Scenario(SpecDocument):
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    """Load and validate a scenario spec TOML file."""
+    """Load and validate a scenario spec TOML file.
+
+    Parameters
+    ----------
+    path : str or path
+        The scenario ``.toml`` file (see :func:`scenario_path` for bare names).
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    SpecError
+        A one-line message naming the file and key of the first problem.
+    """
     data = read_toml(path)
     if "scenario" not in data and "engine" in data:
         raise spec_error(
@@ -351,7 +462,23 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 
 def scenario_path(name: str | os.PathLike[str]) -> Path:
     """An existing file path as is, or a bare name like ``"tip_in_2nd"`` resolved to
-    ``specs/scenarios/tip_in_2nd.toml`` in the repository."""
+    ``specs/scenarios/tip_in_2nd.toml`` in the repository.
+
+    Parameters
+    ----------
+    name : str or path
+        A scenario file path or a bare scenario name.
+
+    Returns
+    -------
+    Path
+        The scenario file.
+
+    Raises
+    ------
+    SpecError
+        If there is no such file or name (the message lists the known names).
+    """
     p = Path(name)
     if p.is_file():
         return p
@@ -372,17 +499,23 @@ def scenario_path(name: str | os.PathLike[str]) -> Path:
 
 
 __all__ = [
+    "INPUT_NAMES",
+    "RATIO_RTOL",
+    "GearInt",
     "GearTable",
     "Initial",
+    "InputTable",
     "Inputs",
     "PClutchTable",
     "Plant",
     "Scenario",
     "ScenarioMeta",
+    "SlopeNum",
     "SlopeTable",
     "TBrakeTable",
     "TEngineTable",
     "TeTable",
+    "TempNum",
     "load_scenario",
     "sample_signal",
     "scenario_path",

@@ -24,12 +24,12 @@ from drivesynth.spec.common import (
     SpecDocument,
     SpecModel,
     Str,
+    _Raw,
     apply_dotted,
     fmt_value,
     list_check,
     problem,
     read_toml,
-    _Raw,
     require_order,
     require_root,
     require_same_length,
@@ -120,7 +120,18 @@ class Clutch(SpecModel):
         return self
 
     def capacity(self, pressure: float) -> float:
-        """Static torque capacity mu_s n_s (2 pi / 3) (R_ext^3 - R_int^3) P in N m."""
+        """Static torque capacity mu_s n_s (2 pi / 3) (R_ext^3 - R_int^3) P.
+
+        Parameters
+        ----------
+        pressure : float
+            The clamp pressure P in Pa.
+
+        Returns
+        -------
+        float
+            The capacity in N m.
+        """
         return self.mu_s * self.n_s * (2.0 * math.pi / 3.0) * (self.R_ext**3 - self.R_int**3) * pressure
 
 
@@ -239,11 +250,27 @@ class Vehicle(SpecDocument):
         label: str | None = None,
         key_prefix: str = "",
     ) -> Vehicle:
-        """A new validated Vehicle with dotted keys replaced, e.g.
-        ``{"semi_axle.alpha_backlash": 0.03, "body.M_v": 1300}``.
+        """A new validated Vehicle with dotted keys replaced.
 
-        Unknown keys and invalid results raise SpecError. ``label`` / ``key_prefix``
-        only change how errors are reported (used by ``Scenario.apply_to``).
+        Parameters
+        ----------
+        overrides : dict of str to float
+            Dotted keys and their values in the SI unit of each key, e.g.
+            ``{"semi_axle.alpha_backlash": 0.03, "body.M_v": 1300}`` (rad, kg).
+        label : str, optional
+            The file the errors name; default ``"<source> (with overrides)"``.
+        key_prefix : str, optional
+            Prepended to the keys in the errors (``Scenario.apply_to`` gives ``"plant.overrides."``).
+
+        Returns
+        -------
+        Vehicle
+            The new vehicle (same ``source``, its own ``spec_hash``); ``self`` without overrides.
+
+        Raises
+        ------
+        SpecError
+            For an unknown key or an invalid result.
         """
         if not overrides:
             return self
@@ -255,7 +282,18 @@ class Vehicle(SpecDocument):
     # -- convenient derived values ----------------------------------------
 
     def gear_ratio(self, gear: int) -> float:
-        """Signed gearbox ratio for gear -1..5 (0 for neutral)."""
+        """The signed gearbox ratio of a gear.
+
+        Parameters
+        ----------
+        gear : int
+            The gear, -1 (reverse), 0 (neutral) or 1..5.
+
+        Returns
+        -------
+        float
+            The ratio (input / output speed): negative in reverse, 0 in neutral.
+        """
         if gear == 0:
             return 0.0
         if gear == -1:
@@ -264,7 +302,23 @@ class Vehicle(SpecDocument):
 
 
 def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
-    """Load and validate a vehicle spec TOML file."""
+    """Load and validate a vehicle spec TOML file.
+
+    Parameters
+    ----------
+    path : str or path
+        The vehicle ``.toml`` file.
+
+    Returns
+    -------
+    Vehicle
+        The validated vehicle.
+
+    Raises
+    ------
+    SpecError
+        A one-line message naming the file and key of the first problem.
+    """
     data = read_toml(path)
     if "engine" not in data and "scenario" in data:
         raise spec_error(
@@ -275,7 +329,18 @@ def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
 
 
 def default_vehicle_path() -> Path:
-    """Path of specs/vehicles/default.toml in the repository (or under $DRIVESYNTH_ROOT)."""
+    """The path of specs/vehicles/default.toml in the repository (or under $DRIVESYNTH_ROOT).
+
+    Returns
+    -------
+    Path
+        The default vehicle spec.
+
+    Raises
+    ------
+    SpecError
+        If the repository cannot be found.
+    """
     return require_root("specs/vehicles/default.toml") / DEFAULT_VEHICLE_REL
 
 
@@ -288,6 +353,7 @@ __all__ = [
     "Meta",
     "SemiAxle",
     "Suspension",
+    "Temperature",
     "Tire",
     "Vehicle",
     "Wheel",
