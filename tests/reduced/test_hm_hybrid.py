@@ -11,10 +11,10 @@ import pytest
 from drivesynth.base.errors import InputError
 from drivesynth.models.detailed import layout as L
 from drivesynth.models.reduced import layout as RL
-from drivesynth.sim.derived import DERIVED
-from drivesynth.sim.result import SimulationResult
 from drivesynth.reduction import simulate
 from drivesynth.sim.context import input_schedule
+from drivesynth.sim.derived import DERIVED
+from drivesynth.sim.result import SimulationResult
 from drivesynth.spec import Scenario, load_scenario, scenario_path
 
 SCEN = ("launch_1st", "shift_2_3", "tip_out_tip_in_2nd", "slope_start")

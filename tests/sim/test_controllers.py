@@ -3,7 +3,10 @@
 import numpy as np
 import pytest
 
-from drivesynth.sim.controllers import LinearController, N_GEARS, speed_difference_damper, tip_out_reserve
+from drivesynth.base.errors import InputError
+from drivesynth.models.detailed import layout as L
+from drivesynth.sim.controllers import N_GEARS, LinearController, speed_difference_damper, tip_out_reserve
+from drivesynth.sim.protocol import ClutchPressureController, Controller, MatrixController, SplitController, StartsAtRun
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 
@@ -15,8 +18,8 @@ def veh():
 
 def _observer_like(veh, dt=0.01):
     """A 2-state LTI with E feedback and gear-dependent gains (exercises every matrix)."""
-    A = np.zeros((N_GEARS, 2, 2)); B = np.zeros((N_GEARS, 2, 3)); C = np.zeros((N_GEARS, 1, 2))
-    D = np.zeros((N_GEARS, 1, 3)); E = np.zeros((N_GEARS, 2))
+    A, B, C = np.zeros((N_GEARS, 2, 2)), np.zeros((N_GEARS, 2, 3)), np.zeros((N_GEARS, 1, 2))
+    D, E = np.zeros((N_GEARS, 1, 3)), np.zeros((N_GEARS, 2))
     for gi in range(N_GEARS):
         A[gi] = [[0.6, 0.1], [0.0, 0.5]]
         B[gi] = [[0.01, -0.02 * (gi + 1), 0.0], [0.0, 0.0, 0.1]]
@@ -149,3 +152,93 @@ def test_damper_gain_per_gear(veh):
     np.testing.assert_array_equal(one.D, speed_difference_damper(veh, None, [4.0] * 5).D)
     with pytest.raises(ValueError, match="gain"):
         speed_difference_damper(veh, None, [1.0, 2.0])
+
+
+class _StepOnly:
+    """Only what the protocol asks: dt, reset(), step(t, y, ref, gear) (the demand fed through)."""
+
+    def __init__(self, dt=0.01):
+        self.dt = dt
+        self.resets = 0
+        self.gears = set()
+
+    def reset(self):
+        self.resets += 1
+
+    def step(self, t, y, ref, gear=None):
+        self.gears.add(gear)
+        return float(ref[0])
+
+
+def test_controller_with_only_dt_reset_step_runs(veh):
+    """A bare Controller runs once per sample from Python with the engaged gear; it gives the same
+    commands as the compiled feed-through of the demand."""
+    scen = load_scenario(scenario_path("tip_in_2nd"))
+    bare = _StepOnly()
+    assert isinstance(bare, Controller) and not isinstance(bare, SplitController)
+    a = simulate(veh, scen, controller=bare)
+    assert a.ok and bare.resets == 1 and bare.gears == {2}
+    b = simulate(veh, scen, controller=LinearController.static_gain([[0.0, 0.0, 1.0]]))
+    np.testing.assert_array_equal(a.u_command, b.u_command)
+
+    class ThreeArgs(_StepOnly):          # the protocol's earlier step(t, y, ref): run without the gear
+        def step(self, t, y, ref):
+            return float(ref[0])
+
+    c = simulate(veh, scen, controller=ThreeArgs())
+    np.testing.assert_array_equal(c.u_command, a.u_command)
+
+
+class _PressureCommanding(_StepOnly):
+    """Feeds the demand through and opens the clutch from t = 1 s (clutch_pressure)."""
+
+    def __init__(self):
+        super().__init__()
+        self.p_seen = []
+
+    def clutch_pressure(self, t, y, ref, p_scheduled, gear=None):
+        self.p_seen.append(p_scheduled)
+        return p_scheduled if t < 1.0 - 1e-9 else 0.0
+
+
+def test_controller_commanding_the_clutch_pressure_gets_it_applied(veh):
+    scen = load_scenario(scenario_path("tip_in_2nd"))
+    ctrl = _PressureCommanding()
+    assert isinstance(ctrl, ClutchPressureController)
+    r = simulate(veh, scen, controller=ctrl)
+    p_sched = float(scen.sample_inputs(1)["P_clutch"][0])
+    assert ctrl.p_seen and set(ctrl.p_seen) == {p_sched}     # the scenario's pressure is offered
+    before, after = r.t < 1.0 - 1e-9, r.t > 1.0 + 1e-9
+    np.testing.assert_array_equal(r["P_clutch"][before], p_sched)
+    np.testing.assert_array_equal(r["P_clutch"][after], 0.0)
+    assert np.all(r["clutch"][after] == L.CLUTCH_OPEN) and np.all(r["clutch"][before] == L.CLUTCH_CLOSE)
+    # without clutch_pressure the scenario's pressure stays
+    np.testing.assert_array_equal(simulate(veh, scen, controller=_StepOnly())["P_clutch"], p_sched)
+
+
+def test_controller_without_step_is_refused_in_one_line(veh):
+    scen = load_scenario(scenario_path("tip_in_2nd"))
+
+    class NoStep:
+        dt = 0.01
+
+        def reset(self):
+            pass
+
+    with pytest.raises(InputError, match=r"controller NoStep: lacks step\(t, y, ref, gear=None\); fix:") as exc:
+        simulate(veh, scen, controller=NoStep())
+    assert "\n" not in str(exc.value)
+
+    class Bare:
+        def step(self, t, y, ref, gear=None):
+            return 0.0
+
+    with pytest.raises(InputError, match=r"controller Bare: lacks dt, reset\(\); fix:"):
+        simulate(veh, scen, controller=Bare(), method="reference")
+
+
+def test_linear_controller_is_every_kind_of_the_protocol():
+    lin = LinearController.static_gain([[0.0, 0.0, 1.0]])
+    for proto in (Controller, SplitController, StartsAtRun, MatrixController):
+        assert isinstance(lin, proto)
+    assert not isinstance(lin, ClutchPressureController)

@@ -5,6 +5,8 @@
   makes no calls (and no array reference counting) into them.
 * ``njit``: everything bigger (the assembled flow, guards, the integrator).
   Inlining those too made the cold compile take minutes for no measured gain.
+  ``njit_inline`` is the same decorator under the name the model's mid-sized
+  pieces use.
 
 ``cache=True`` keeps the compiled kernel on disk between runs.  numba only
 invalidates a cached function when *its own* file changes, not when a helper
@@ -18,6 +20,8 @@ import os
 from pathlib import Path
 
 import numba
+
+__all__ = ["njit", "njit_inline", "njit_leaf"]
 
 _PKG = Path(__file__).resolve().parents[1]
 

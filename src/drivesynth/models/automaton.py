@@ -51,19 +51,25 @@ class HybridAutomaton:
     guard_fsm: tuple = ()
 
     def rhs(self, x, u, mode, mem, P):  # pragma: no cover - interface
+        """dx/dt at ``x`` (rad/s^2 for the speeds, rad/s for the twists, W for the energy accumulators)."""
         raise NotImplementedError
 
     def guards(self, x, u, mode, mem, P):  # pragma: no cover - interface
+        """The guard of every slot at ``x``: >= 0 while the mode is valid, ``>= GUARD_INACTIVE`` if inactive."""
         raise NotImplementedError
 
     def apply(self, slot, t, x, u, mode, mem, P, ev, cnt):  # pragma: no cover - interface
+        """Take the transition of guard ``slot`` at time ``t`` [s] (and any cascade); log it in ``ev`` / ``cnt``."""
         raise NotImplementedError
 
     def freeze(self, fsm, mode, mem, cnt):  # pragma: no cover - interface
+        """Stop locating the guards of the chattering FSM ``fsm`` until the next sample; count it in ``cnt``."""
         raise NotImplementedError
 
     def sample_update(self, t, x, u, mode, mem, P, ev, cnt):  # pragma: no cover - interface
+        """The input-driven transitions at the sample instant ``t`` [s] (gear lever, clutch pressure)."""
         raise NotImplementedError
 
     def measure(self, x, noise, quant):  # pragma: no cover - interface
+        """The measurements y = [omega_e, omega_vehicle] [rad/s] a controller sees (see :func:`measure_speeds`)."""
         raise NotImplementedError

@@ -12,6 +12,20 @@ __all__ = ["clutch_power_check", "energy_check"]
 
 
 def energy_check(x, der, mem) -> EnergyCheck:
+    """The whole-driveline energy balance of a run [J] (docs/model.md, "Physics checks").
+
+    W_in = ΔE_kin + ΔE_el + W_tire + W_slope + W_diss + W_reset between the first and the last
+    output row; the residual is also given relative to the larger side.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, NX)
+        The state trace in H_M's layout (energy accumulators W_* in J).
+    der : ndarray, shape (n, ND)
+        The derived signals (E_kinetic, E_elastic [J]).
+    mem : ndarray, shape (n, NMEM)
+        The FSM memory trace (W_reset [J]).
+    """
     names = [d[0] for d in DERIVED]
     ek = der[:, names.index("E_kinetic")]
     ee = der[:, names.index("E_elastic")]
@@ -29,6 +43,17 @@ def energy_check(x, der, mem) -> EnergyCheck:
 
 
 def clutch_power_check(t, der, modes) -> ClutchPowerCheck:
+    """The clutch power balance of eq. 28 / Fig. 19 over a run: P_in - P_out = P_th [W], per clutch state.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Output instants [s].
+    der : ndarray, shape (n, ND)
+        The derived signals (P_in, P_out, P_th [W]).
+    modes : ndarray, shape (n, NM)
+        The FSM trace (the clutch state).
+    """
     names = [d[0] for d in DERIVED]
     pin = der[:, names.index("P_in")]
     pout = der[:, names.index("P_out")]

@@ -1,39 +1,70 @@
-"""Controllers the simulator runs: the protocol, and linear controllers run in compiled code.
+"""Controllers the simulator runs: linear controllers run in compiled code, and the per-sample driver.
 
-Protocol (any controller):
+The protocol every controller follows (``dt``, ``reset()``, ``step(t, y, ref, gear=None) -> T_e``,
+and the optional capabilities ``output`` / ``update``, ``clutch_pressure``, ``start``) is written out
+in :mod:`drivesynth.sim.protocol`.  This module holds:
 
-* ``dt`` [s], ``inputs`` / ``outputs`` (signal names), ``u_min`` / ``u_max``;
-* ``reset()``;
-* ``step(t, y, ref, gear=None) -> u`` with y = [omega_e, omega_vehicle]
-  (measured), ``ref`` the reference vector of the sample and ``gear`` the
-  engaged gear (-1..5); the output is held (ZOH) over the sample.
+* :class:`LinearController`, the matrices-carrying kind: a gear-scheduled discrete LTI law whose
+  matrices :func:`~drivesynth.sim.simulate.simulate` runs inside the compiled loop,
 
-A controller may split ``step`` into ``output(t, y, ref, gear) -> u`` and
-``update(u_applied)`` so that its internal model (an observer) sees the torque
-the engine really got after saturation and actuator delay; the simulator then
-calls both.  A controller with an internal state may also provide
-``start(y0, ref0, gear)``, called once with the first measurement before the
-first sample (a linear controller's ``initial_state(y0, ref0, gear) -> x_c``
-is what it starts from; by default ``x0``).  A :class:`LinearController` also exposes its discrete
-state-space matrices, scheduled on the gear, so
-:func:`~drivesynth.sim.simulate.simulate` runs it inside the compiled loop:
+      u[k] = sat(C_g x_c[k] + D_g v[k]),   x_c[k+1] = A_g x_c[k] + B_g v[k] + E_g u_applied[k],
+      v = [y; ref],  g = engaged gear (matrices stacked for g = -1..5)
 
-    u[k] = sat(C_g x_c[k] + D_g v[k]),   x_c[k+1] = A_g x_c[k] + B_g v[k] + E_g u_applied[k],
-    v = [y; ref],  g = engaged gear (matrices stacked for g = -1..5)
+  (a linear controller's ``initial_state(y0, ref0, gear) -> x_c`` is what it starts from; by
+  default ``x0``);
+* :func:`speed_difference_damper`, the textbook anti-shuffle law as a :class:`LinearController`;
+* the reference signals a controller asks for (:func:`reference_signals`, :func:`tip_out_reserve`);
+* :class:`SampledController`, which runs any controller once per sample for the Python-side drivers.
 """
 
 from __future__ import annotations
 
-import inspect
-
 import numpy as np
+
+from drivesynth.base.errors import InputError
+from drivesynth.models.detailed.layout import U_GEAR, U_TENG
+from drivesynth.sim.protocol import (
+    ClutchPressureController,
+    SplitController,
+    StartsAtRun,
+    check_controller,
+    step_takes_gear,
+)
+
+__all__ = ["MEASUREMENTS", "N_GEARS", "LinearController", "SampledController", "loop_signals",
+           "reference_signals", "speed_difference_damper", "tip_out_reserve", "tip_out_reserve_shaping"]
 
 N_GEARS = 7  # -1 (reverse), 0 (neutral), 1..5
 MEASUREMENTS = ("omega_e", "omega_vehicle")
 
 
 class LinearController:
-    """A gear-scheduled discrete LTI controller (see the module docstring)."""
+    """A gear-scheduled discrete LTI controller, the kind the compiled loop runs (see the module docstring).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        The discrete state-space matrices: one matrix for every gear, or a stack over the gears
+        -1..5 (first axis 7, index gear + 1).  Shapes per gear: A (n, n), B (n, n_v), C (1, n),
+        D (1, n_v), with n_v = 2 + len(ref_names) inputs v = [omega_e, omega_vehicle [rad/s]; ref].
+    E : array_like, optional
+        (n,) per gear: the applied torque [N m] fed back into the state (an observer); default 0.
+    dt : float
+        Sample time [s].
+    u_min, u_max : float
+        Bounds on the command T_e [N m].
+    x0 : array_like, optional
+        Initial controller state (default 0).
+    ref_names : tuple of str
+        The reference signals v[2:] (see :func:`reference_signals`).
+    name : str
+        Label for reports.
+    meta : dict, optional
+        Free-form design information carried along.
+    u_max_curve : (speeds, torques), optional
+        Upper limit over the measured |omega_e| [rad/s] -> [N m] (the full-load curve), clamped at
+        its ends; the command is clipped to min(u_max, curve).
+    """
 
     def __init__(self, A, B, C, D, E=None, *, dt=0.01, u_min=-np.inf, u_max=np.inf, x0=None,
                  ref_names=("T_e_demand",), name="linear", meta=None, u_max_curve=None):
@@ -67,9 +98,11 @@ class LinearController:
 
     @property
     def n_states(self):
+        """Number of controller states n."""
         return self.x0.size
 
     def reset(self):
+        """Back to ``x0``."""
         self._x = self.x0.copy()
 
     def initial_state(self, y0, ref0, gear):
@@ -77,9 +110,12 @@ class LinearController:
         return self.x0.copy()
 
     def start(self, y0, ref0, gear):
+        """Start from :meth:`initial_state` at the first measurement ``y0`` [rad/s], reference ``ref0``, gear."""
         self._x = np.asarray(self.initial_state(y0, ref0, gear), float).reshape(self.n_states).copy()
 
     def output(self, t, y, ref, gear=1):
+        """The command sat(C_g x_c + D_g v) [N m] of the sample, v = [y [rad/s]; ref]; the state is
+        advanced by :meth:`update`."""
         g = int(gear) + 1
         v = np.concatenate([np.asarray(y, float), np.atleast_1d(np.asarray(ref, float))])
         self._v = v
@@ -94,10 +130,12 @@ class LinearController:
         return np.minimum(self.u_max, np.interp(np.abs(omega_e), self.u_max_w, self.u_max_T))
 
     def update(self, u_applied):
+        """x_c <- A_g x_c + B_g v + E_g u_applied, with the torque the engine got, ``u_applied`` [N m]."""
         g = self._g
         self._x = self.A[g] @ self._x + self.B[g] @ self._v + self.E[g] * float(u_applied)
 
     def step(self, t, y, ref, gear=1):
+        """:meth:`output` then :meth:`update` with the command itself: T_e [N m] of the sample."""
         u = self.output(t, y, ref, gear)
         self.update(u)
         return u
@@ -125,6 +163,24 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
     With ``gear=None`` it is scheduled on the engaged gear (off in neutral).
     ``gain``: one K for every gear, or five (gears 1..5; reverse takes 1st's):
     the wheel-side damping of one K falls with the square of the gear ratio.
+
+    Parameters
+    ----------
+    veh : Vehicle
+        The vehicle (gear ratios, final drive).
+    gear : int or None
+        The one gear it acts in (the demand passes through in the others), or None for every gear.
+    gain : float or sequence of 5 floats
+        K [N m s/rad].
+    dt : float
+        Sample time [s].
+    u_min, u_max : float
+        Bounds on the command [N m].
+
+    Returns
+    -------
+    LinearController
+        A memoryless law v = [omega_e, omega_vehicle, T_e_demand] -> T_e.
     """
     gains = [float(k) for k in gain] if np.ndim(gain) else [float(gain)] * 5
     if len(gains) != 5:
@@ -150,6 +206,28 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
     gear lever g of the sample (gears -1..5); it ends when the demand leaves the floor.  A run that starts
     at the floor has had no tip-out and gets none.  A law that would sit at the floor keeps torque on both
     sides for the shuffle after the step, fading out slower than it.
+
+    Parameters
+    ----------
+    demand : array_like, shape (n,)
+        The driver's demand per sample [N m].
+    gear : array_like, shape (n,)
+        The gear lever per sample (-1..5).
+    dt : float
+        Sample time [s].
+    floor : float
+        The closed-throttle torque floor [N m].
+    reserve_by_gear : sequence of 7 floats
+        R_g for gears -1..5 [N m] (engine side).
+    tau : float
+        Decay time of the reserve [s].
+    band : float
+        How close to the floor [N m] counts as at the floor.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The shaped demand [N m].
     """
     d = np.asarray(demand, float)
     g = np.asarray(gear).astype(int)
@@ -192,53 +270,82 @@ def reference_signals(ctrl, u_sched, index_te):
         if nm == "T_e_demand":
             d = u_sched[:, index_te]
             if shaping:
-                from drivesynth.models.detailed.layout import U_GEAR
-
-                d = tip_out_reserve(d, u_sched[:, U_GEAR], float(getattr(ctrl, "dt")), float(shaping["floor"]),
+                d = tip_out_reserve(d, u_sched[:, U_GEAR], float(ctrl.dt), float(shaping["floor"]),
                                     shaping["reserve_by_gear"], float(shaping["tau"]))
             cols.append(d)
         elif nm == "t_engine":      # the engine (oil) temperature the ECU measures, degC
-            from drivesynth.models.detailed.layout import U_TENG
-
             cols.append(np.asarray(u_sched[:, U_TENG], float))
         elif nm == "one":
             cols.append(np.ones(u_sched.shape[0]))
         else:
-            from drivesynth.base.errors import InputError
-
             raise InputError(f"controller reference '{nm}': unknown signal; fix: use T_e_demand, t_engine or one")
     return np.ascontiguousarray(np.stack(cols, axis=1)) if cols else np.zeros((u_sched.shape[0], 0))
 
 
 class SampledController:
-    """Runs any controller once per sample for the Python-side drivers (same law as the kernel)."""
+    """Runs any controller once per sample for the Python-side drivers (the same law as the kernel's).
+
+    What the controller can do is decided once, from the protocols of :mod:`drivesynth.sim.protocol`:
+    a :class:`~drivesynth.sim.protocol.SplitController` is run through ``output`` and ``update``
+    (its observer sees the applied torque), any other :class:`~drivesynth.sim.protocol.Controller`
+    through ``step``; a :class:`~drivesynth.sim.protocol.StartsAtRun` gets ``start`` before the first
+    sample, a :class:`~drivesynth.sim.protocol.ClutchPressureController` commands the clutch
+    pressure (:meth:`pressure`).  The gear goes by keyword, ``gear=g``; the one adapter: a ``step``
+    without a ``gear`` parameter (the protocol's earlier ``step(t, y, ref)``) is called without it.
+
+    Parameters
+    ----------
+    ctrl : Controller
+        The controller; :func:`~drivesynth.sim.protocol.check_controller` refuses anything else
+        with an :class:`~drivesynth.base.errors.InputError`.
+    delay : int
+        Actuator delay [samples]: the torque applied at sample k is the command of sample k - delay.
+    u0 : float
+        Engine torque [N m] applied over the first ``delay`` samples.
+    """
 
     def __init__(self, ctrl, delay, u0):
+        check_controller(ctrl)
         self.ctrl = ctrl
         self.delay = int(delay)
         self.buf = [float(u0)] * (self.delay + 1)
-        self.split = hasattr(ctrl, "output") and hasattr(ctrl, "update")
-        # a controller that also commands the clutch: clutch_pressure(t, y, ref, P_scheduled, gear) -> P_clutch
-        self.has_pressure = hasattr(ctrl, "clutch_pressure")
-        self.takes_gear = False
-        if not self.split:
-            try:
-                self.takes_gear = "gear" in inspect.signature(ctrl.step).parameters
-            except (TypeError, ValueError):
-                self.takes_gear = False
-        if hasattr(ctrl, "reset"):
-            ctrl.reset()
+        self.split = isinstance(ctrl, SplitController)
+        self.has_pressure = isinstance(ctrl, ClutchPressureController)
+        self.starts = isinstance(ctrl, StartsAtRun)
+        self.takes_gear = self.split or step_takes_gear(ctrl)
+        ctrl.reset()
 
     def command(self, k, t, y, ref_k, gear):
+        """The engine torque [N m] applied over sample ``k`` (instant ``t`` [s]).
+
+        Parameters
+        ----------
+        k : int
+            Sample index.
+        t : float
+            Sample instant k dt [s].
+        y : ndarray, shape (2,)
+            Measured [omega_e, omega_vehicle] [rad/s].
+        ref_k : ndarray
+            The reference signals of the sample.
+        gear : int
+            Engaged gear, -1..5.
+
+        Returns
+        -------
+        float
+            The command of sample k - ``delay`` clipped to [u_min, u_max] [N m].
+        """
         c = self.ctrl
-        if k == 0 and hasattr(c, "start"):
+        if k == 0 and self.starts:
             c.start(y, ref_k, gear)
         if self.split:
-            cmd = c.output(t, y, ref_k, gear)
+            cmd = c.output(t, y, ref_k, gear=gear)
         elif self.takes_gear:
             cmd = c.step(t, y, ref_k, gear=gear)
         else:
             cmd = c.step(t, y, ref_k)
+        # optional torque limits (protocol: u_min / u_max, default unbounded)
         lo, hi = getattr(c, "u_min", -np.inf), getattr(c, "u_max", np.inf)
         cmd = min(max(float(cmd), lo), hi)
         self.buf[k % (self.delay + 1)] = cmd
@@ -248,19 +355,17 @@ class SampledController:
         return ua
 
     def pressure(self, t, y, ref_k, p_sched, gear):
-        """The clutch pressure of sample t (the scenario's ``p_sched`` unless the controller commands it);
-        called after :meth:`command` of the same sample."""
+        """The clutch pressure [Pa] of sample ``t`` [s]: the scenario's ``p_sched`` [Pa] unless the
+        controller commands it; called after :meth:`command` of the same sample."""
         if not self.has_pressure:
             return p_sched
-        return float(self.ctrl.clutch_pressure(t, y, ref_k, p_sched, gear))
+        return float(self.ctrl.clutch_pressure(t, y, ref_k, p_sched, gear=gear))
 
 
 def loop_signals(controller, dt, u_sched, index_te, ref=None, y_noise=None):
     """Check the controller's sample time and build the (ref, y_noise) arrays of a closed-loop run."""
     n = u_sched.shape[0]
     if controller is not None and abs(getattr(controller, "dt", dt) - dt) > 1e-12:
-        from drivesynth.base.errors import InputError
-
         raise InputError(f"controller.dt: {controller.dt} s differs from the scenario's dt = {dt} s; "
                          "fix: design the controller at the scenario's sample time or set scenario.dt")
     if ref is None:

@@ -2,14 +2,16 @@
 
 import numpy as np
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit
+from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.backlash import t_sma
 from drivesynth.models.detailed.clutch import t_clutch_slip
 from drivesynth.models.detailed.clutch_springs import t_springs
 from drivesynth.models.detailed.crankshaft import t_fric
 from drivesynth.models.detailed.rhs import clutch_torque_locked, kinetic_energy, potential_energy, rhs
 from drivesynth.models.detailed.tire import tire_elastic
+
+__all__ = ["DERIVED", "ND", "compute_derived"]
 
 DERIVED = (
     ("T_fric", "N m"), ("T_clutch", "N m"), ("T_springs", "N m"), ("T_p", "N m"),
@@ -23,6 +25,17 @@ ND = len(DERIVED)
 
 @njit
 def compute_derived(P, x, mode, mem, u, out):
+    """Fill ``out`` (n, ND) with the derived signals of :data:`DERIVED` (names and units) for a recorded trace.
+
+    Parameters
+    ----------
+    P : ndarray
+        The kernel's parameter vector.
+    x, mode, mem, u : ndarray
+        The recorded state, FSM states, FSM memory and inputs, one row per output instant.
+    out : ndarray, shape (n, ND)
+        Output: torques [N m], speeds, accelerations, powers [W] and energies [J].
+    """
     n = x.shape[0]
     dx = np.empty(L.NX)
     for j in range(n):

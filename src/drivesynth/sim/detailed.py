@@ -11,14 +11,15 @@ from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.automaton import measure
 from drivesynth.models.detailed.params import build_params, default_atol
 from drivesynth.sim import kernel as K
-from drivesynth.sim.derived import ND, compute_derived
-from drivesynth.sim.controllers import LinearController
-from drivesynth.sim.initial import initial_state
 from drivesynth.sim.checks import clutch_power_check, energy_check
 from drivesynth.sim.context import MAX_EVENTS, input_schedule, run_counters
+from drivesynth.sim.controllers import N_GEARS, LinearController, SampledController, loop_signals
+from drivesynth.sim.derived import ND, compute_derived
+from drivesynth.sim.initial import initial_state
+from drivesynth.sim.reference import run_reference
 from drivesynth.sim.result import SimulationResult
 
-__all__ = ["simulate_detailed"]
+__all__ = ["finish", "simulate_detailed"]
 
 
 class _Run:
@@ -58,14 +59,10 @@ def simulate_detailed(vehicle, scenario, controller=None, *, method="fast", rtol
     if method not in ("fast", "reference"):
         raise InputError(f"method: unknown '{method}'; fix: use 'fast' or 'reference'")
     run = _Run(vehicle, scenario, rtol, atol, P)
-    from drivesynth.sim.controllers import loop_signals
-
     ref, y_noise = loop_signals(controller, run.dt, run.u_sched, L.U_TE, ref, y_noise)
     compiled_before = bool(K.run_lti.signatures) if method == "fast" else True
     t_start = _time.perf_counter()
     if method == "reference":
-        from drivesynth.sim.reference import run_reference
-
         run_reference(run, controller, ref, y_noise, y_quant, delay)
     elif controller is None or isinstance(controller, LinearController):
         _run_fast_lti(run, controller, ref, y_noise, y_quant, delay)
@@ -78,12 +75,10 @@ def simulate_detailed(vehicle, scenario, controller=None, *, method="fast", rtol
 
 
 def _run_fast_lti(run, ctrl, ref, y_noise, y_quant, delay):
-    from drivesynth.sim.controllers import N_GEARS
-
     if ctrl is None:
         nv = 2 + ref.shape[1]
-        A = np.zeros((N_GEARS, 0, 0)); B = np.zeros((N_GEARS, 0, nv)); C = np.zeros((N_GEARS, 1, 0))
-        D = np.zeros((N_GEARS, 1, nv)); E = np.zeros((N_GEARS, 0))
+        A, B, C = np.zeros((N_GEARS, 0, 0)), np.zeros((N_GEARS, 0, nv)), np.zeros((N_GEARS, 1, 0))
+        D, E = np.zeros((N_GEARS, 1, nv)), np.zeros((N_GEARS, 0))
         xc = np.zeros(0)
         lo, hi = -np.inf, np.inf
         hi_w = hi_T = np.zeros(0)
@@ -104,8 +99,6 @@ def _run_fast_lti(run, ctrl, ref, y_noise, y_quant, delay):
 
 
 def _run_fast_python(run, ctrl, ref, y_noise, y_quant, delay):
-    from drivesynth.sim.controllers import SampledController
-
     sc = SampledController(ctrl, delay, run.u_sched[0, L.U_TE])
     run.u_cmd = np.zeros(run.n)
     u_s = run.u_sched.copy()
@@ -122,6 +115,8 @@ def _run_fast_python(run, ctrl, ref, y_noise, y_quant, delay):
 
 
 def finish(run, method, wall) -> SimulationResult:
+    """The :class:`SimulationResult` of a finished H_M run: trace, derived signals, events, counters and
+    the physics checks; ``method`` "fast" or "reference", ``wall`` the run's wall time [s]."""
     n_out = int(run.cnt[K.C_OUT])
     x = run.out_x[:n_out]
     modes = run.out_mode[:n_out]

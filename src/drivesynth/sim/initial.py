@@ -17,7 +17,13 @@ import numpy as np
 
 from drivesynth.base.errors import InputError
 from drivesynth.models.detailed import layout as L
+from drivesynth.models.detailed.body import t_air, t_roll, t_slope
+from drivesynth.models.detailed.clutch import mu_d
+from drivesynth.models.detailed.crankshaft import t_fric
 from drivesynth.models.detailed.params import overall_ratios, springs_table
+from drivesynth.models.detailed.wheel import t_brake_applied
+
+__all__ = ["initial_state"]
 
 _CLUTCH = {"open": L.CLUTCH_OPEN, "slip": L.CLUTCH_SLIP, "close": L.CLUTCH_CLOSE}
 
@@ -46,23 +52,64 @@ def _susp_inverse(veh, torque):
 
 
 def initial_state(veh, P, scen, u0):
-    """Return (x[NX], mode[NM], mem[NMEM]) for scenario ``scen`` with inputs ``u0`` at t = 0."""
-    from drivesynth.models.detailed.crankshaft import t_fric
-    from drivesynth.models.detailed.body import t_air, t_roll, t_slope
-    from drivesynth.models.detailed.wheel import t_brake_applied
+    """The consistent initial state of H_M (see the module docstring).
 
+    Parameters
+    ----------
+    veh : Vehicle
+        The vehicle spec.
+    P : ndarray
+        The kernel's parameter vector of ``veh`` (:func:`~drivesynth.models.detailed.params.build_params`).
+    scen : Scenario
+        The scenario; its ``initial`` table gives gear, clutch state, speed [km/h] and omega_e [rad/s].
+    u0 : ndarray, shape (NU,)
+        The inputs at t = 0 (T_e [N m], t_engine [degC], T_brake [N m], slope [%], P_clutch [Pa], gear).
+
+    Returns
+    -------
+    x : ndarray, shape (NX,)
+        Speeds [rad/s], twists [rad], energy accumulators [J] (zero).
+    mode : ndarray of int64, shape (NM,)
+        The FSM states (clutch, gear, segments of the piecewise-linear links, tire branch).
+    mem : ndarray, shape (NMEM,)
+        FSM memory (slip direction, tire branch origin [rad, N m]).
+    """
     ini = scen.initial
     gear = int(ini.gear)
     r = float(overall_ratios(veh)[gear + 1])
     clutch = _CLUTCH[ini.clutch]
     if u0[L.U_PCLUTCH] <= 0.0:
         clutch = L.CLUTCH_OPEN
+    w = _node_speeds(veh, ini, gear, r, clutch)
+    J, text = _inertias_and_external_torques(veh, P, u0, w)
+    # links 0 clutch, 1 springs, 2 gear, 3 semi-axle, 4 tire: ratio (upstream/downstream speed)
+    ratio_link = [1.0, 1.0, r, 1.0, 1.0]
+    rigid = [clutch == L.CLUTCH_CLOSE, True, gear != 0, True, True]
+    fixed = _fixed_link_torques(P, u0, w, clutch)
+    link_t = _link_torques(J, text, ratio_link, rigid, fixed)
+
+    x = np.zeros(L.NX)
+    mode = np.zeros(L.NM, dtype=np.int64)
+    mem = np.zeros(L.NMEM)
+    x[L.OMEGA_E], x[L.OMEGA_CLUTCH], x[L.OMEGA_P] = w[0], w[1], w[2]
+    x[L.OMEGA_DIFF], x[L.OMEGA_W], x[L.OMEGA_V] = w[3], w[4], w[5]
+    _twist_links(veh, P, gear, r, link_t, x, mode, mem)
+    mode[L.M_CLUTCH] = clutch
+    mode[L.M_GEAR] = gear
+    if clutch == L.CLUTCH_SLIP:
+        mem[L.MEM_SLIP_SIGN] = math.copysign(1.0, w[0] - w[1])
+    else:
+        mem[L.MEM_SLIP_SIGN] = 1.0
+    return x, mode, mem
+
+
+def _node_speeds(veh, ini, gear, r, clutch):
+    """Speeds [rad/s] of the six nodes: engine, plate, primary, diff, wheel, vehicle."""
     wv = ini.speed_kmh / 3.6 / veh.tire.R_eff
     if clutch == L.CLUTCH_CLOSE and gear != 0:
         we = r * wv
     else:
         we = ini.omega_e if ini.omega_e is not None else veh.engine.idle_speed
-    # speeds of the six nodes: engine, plate, primary, diff, wheel, vehicle
     if gear != 0:
         wplate = r * wv
     else:
@@ -70,7 +117,11 @@ def initial_state(veh, P, scen, u0):
     if clutch == L.CLUTCH_CLOSE:
         we = wplate if gear != 0 else we
         wplate = we
-    w = np.array([we, wplate, wplate, wv, wv, wv])
+    return np.array([we, wplate, wplate, wv, wv, wv])
+
+
+def _inertias_and_external_torques(veh, P, u0, w):
+    """(J [kg m^2], external torque [N m]) of each node at the node speeds ``w`` and inputs ``u0``."""
     J = np.array([veh.engine.J_e, veh.clutch.J_clutch, veh.gearbox.J_p, P[L.J_HAT], veh.wheel.J_w, P[L.J_V]])
     text = np.array([
         u0[L.U_TE] - t_fric(P, w[0], u0[L.U_TENG]),
@@ -80,18 +131,28 @@ def initial_state(veh, P, scen, u0):
         -P[L.B_W] * w[4] - t_brake_applied(P, u0[L.U_TBRAKE], w[4]),
         -t_roll(P, w[5]) - t_slope(P, u0[L.U_SLOPE]) - t_air(P, w[5]),
     ])
-    # links 0 clutch, 1 springs, 2 gear, 3 semi-axle, 4 tire: ratio (upstream/downstream speed)
-    ratio_link = [1.0, 1.0, r, 1.0, 1.0]
-    rigid = [clutch == L.CLUTCH_CLOSE, True, gear != 0, True, True]
+    return J, text
+
+
+def _fixed_link_torques(P, u0, w, clutch):
+    """The torque [N m] of each link that is not rigid but carries its own law: the slipping clutch (eq. 5)."""
     fixed = [0.0] * 5
     if clutch == L.CLUTCH_SLIP:
-        from drivesynth.models.detailed.clutch import mu_d
         dw = w[0] - w[1]
         if dw == 0.0:
             raise InputError("initial.clutch: 'slip' needs omega_e different from the clutch plate speed; "
                              "fix: give initial.omega_e or start with clutch = 'close'")
         fixed[0] = mu_d(P, dw) * P[L.CLUTCH_CAP] * u0[L.U_PCLUTCH] * math.copysign(1.0, dw)
-    # groups of nodes
+    return fixed
+
+
+def _link_torques(J, text, ratio_link, rigid, fixed):
+    """The torque [N m] each link carries when every group of rigidly joined nodes accelerates as one body.
+
+    The chain splits at every non-rigid link into groups; each group's common acceleration follows from
+    its external torques plus the fixed torques of the links at its ends, and each link inside a group
+    carries what the nodes downstream of it need.
+    """
     link_t = np.zeros(5)
     start = 0
     while start < 6:
@@ -118,12 +179,11 @@ def initial_state(veh, P, scen, u0):
         if end < 5:
             link_t[end] = fixed[end]
         start = end + 1
+    return link_t
 
-    x = np.zeros(L.NX)
-    mode = np.zeros(L.NM, dtype=np.int64)
-    mem = np.zeros(L.NMEM)
-    x[L.OMEGA_E], x[L.OMEGA_CLUTCH], x[L.OMEGA_P] = w[0], w[1], w[2]
-    x[L.OMEGA_DIFF], x[L.OMEGA_W], x[L.OMEGA_V] = w[3], w[4], w[5]
+
+def _twist_links(veh, P, gear, r, link_t, x, mode, mem):
+    """Set the twist of every elastic link (and its segment / branch) to carry its torque ``link_t`` [N m]."""
     bp, k, _, t0 = springs_table(veh)
     x[L.ALPHA_SPRINGS], mode[L.M_SPRINGS] = _inverse_piecewise(bp, k, t0, link_t[1])
     if gear != 0:
@@ -152,10 +212,3 @@ def initial_state(veh, P, scen, u0):
         x[L.ALPHA_TIRE] = a0 + (tt - tq0) / ti.k_lin
         mode[L.M_TIRE] = L.TIRE_ONE if sg > 0 else L.TIRE_THREE
         mem[L.MEM_TIRE_A0], mem[L.MEM_TIRE_T0] = a0, tq0
-    mode[L.M_CLUTCH] = clutch
-    mode[L.M_GEAR] = gear
-    if clutch == L.CLUTCH_SLIP:
-        mem[L.MEM_SLIP_SIGN] = math.copysign(1.0, w[0] - w[1])
-    else:
-        mem[L.MEM_SLIP_SIGN] = 1.0
-    return x, mode, mem

@@ -21,11 +21,24 @@
 import numpy as np
 import scipy.integrate
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit, njit_inline
+from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.clutch import t_clutch_max
-from drivesynth.models.detailed.hybrid import INF, apply_guard, cascade, freeze, guard_rate, guard_values, repair_segments, sample_update
+from drivesynth.models.detailed.hybrid import (
+    INF,
+    apply_guard,
+    cascade,
+    freeze,
+    guard_rate,
+    guard_values,
+    repair_segments,
+    sample_update,
+)
 from drivesynth.models.detailed.rhs import rhs
+
+__all__ = ["C_CHATTER", "C_FIRST_CHATTER_FSM", "C_NEV", "C_OUT", "C_OVERFLOW", "C_REJECT", "C_REPAIRS", "C_RHS",
+           "C_STATUS", "C_STEPS", "DENSE_REACH", "H_MIN", "MAX_EV_SAMPLE", "MAX_STEPS_SAMPLE", "NCNT", "NWORK",
+           "T_TOL", "W_ERR_OLD", "W_FIRST_CHATTER_T", "W_H", "integrate_interval", "run_lti", "run_span"]
 
 _RK = scipy.integrate.RK45
 RK_C = np.ascontiguousarray(_RK.C, dtype=np.float64)
@@ -33,6 +46,7 @@ RK_A = np.ascontiguousarray(_RK.A, dtype=np.float64)
 RK_B = np.ascontiguousarray(_RK.B, dtype=np.float64)
 RK_E = np.ascontiguousarray(_RK.E, dtype=np.float64)
 RK_P = np.ascontiguousarray(_RK.P, dtype=np.float64)
+
 
 def _dense_reach(P):
     """max over θ in [0, 1] of |Q_j(θ)| = |Σ_k P[j, k] θ^(k+1)| per stage j (the dense-output weights),
@@ -181,7 +195,51 @@ def _locate(y0, K, h, t, u, mode, mem, P, g, g0, gb_all, ytmp, disabled):
 def integrate_interval(t0, t1, x, u, mode, mem, P, atol, rtol, work, cnt, ev,
                        out_dt, out_x, out_mode, out_mem, out_u,
                        K, y1, ytmp, g, g0, g1, gend, disabled):
-    """Advance (x, mode, mem) from t0 to t1 with inputs u held; events located."""
+    """Advance (x, mode, mem) from t0 to t1 [s] with the inputs u held; guard crossings located.
+
+    One body on purpose (longer than the style's 80 lines): the loop runs once per attempted step,
+    about 12 000 times per 10 s scenario, and every call numba makes into a separately compiled
+    helper with array arguments increments and decrements the reference count of each array.
+    In the prototypes that bookkeeping took two thirds of the run time (1.7 ms instead of 0.7 ms
+    per scenario; docs/architecture.md).  The torque laws and guards it calls are inlined
+    (``njit_leaf``) or called once per step; the step itself is not split.
+
+    Map of one pass of the loop (one attempted step from t with size h):
+
+    1. stop at t1 (within 1e-13 relative), or after ``MAX_STEPS_SAMPLE`` steps (status 1);
+    2. K[0] = f(x) unless carried over (FSAL) from the previous accepted step; cut h to t1;
+    3. the six further Dormand-Prince stages K[1..6] and the 5th-order solution y1;
+    4. the error norm on the physical states (scipy's RK45 norm); NaN gives status 2;
+    5. rejected (norm > 1): shrink h (factor >= 0.2), status 3 below ``H_MIN``, try again;
+    6. accepted: the guards at the step's end; the dense output is searched (:func:`_locate`) only
+       if a guard is negative there, or one that is linear in the state turned around inside the
+       step and could have reached zero (``DENSE_REACH`` bound), or the locked-clutch torque
+       guard is near the capacity;
+    7. a crossing: record the outputs up to it, move x to the point just past the root, take
+       the transition (:func:`~drivesynth.models.detailed.hybrid.apply_guard`) and any cascade;
+       past ``MAX_EV_SAMPLE`` events in the sample the chattering FSM is frozen until the next
+       sample; restart from the event time with the same h;
+    8. no crossing: record the outputs in (t, t + h], x = y1, the end guards become the next
+       step's start guards, and the next h from the PI controller (Gustafsson, beta 0.04),
+       never grown right after a rejection.
+
+    Parameters
+    ----------
+    t0, t1 : float
+        The sample interval [s].
+    x, mode, mem : ndarray
+        The state (advanced in place), the FSM states, the FSM memory.
+    u : ndarray, shape (NU,)
+        The inputs held over the interval.
+    P, atol, rtol
+        The parameter vector, the absolute tolerances per state, the relative tolerance.
+    work, cnt, ev : ndarray
+        Scratch shared across calls (step size, PI memory), the counters and the event log.
+    out_dt, out_x, out_mode, out_mem, out_u
+        Output period [s] and the recorded trace.
+    K, y1, ytmp, g, g0, g1, gend, disabled : ndarray
+        Scratch of the run (:func:`_scratch`).
+    """
     for i in range(L.NM):
         disabled[i] = 0
     t = t0
@@ -364,8 +422,9 @@ def run_lti(x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched, dt, out_dt,
 
     where sat clips to [te_lo, te_hi] and, when ``hi_w`` is not empty, to the
     curve (hi_w, hi_T) at the measured |ω_e| (the full-load curve); u_applied
-    is the clipped command after ``delay`` samples of actuator delay (E lets an observer inside the controller see what the
-    engine really got: no windup); ``u_ctrl[k]`` records u_applied.
+    is the clipped command after ``delay`` samples of actuator delay (E lets an
+    observer inside the controller see what the engine really got: no windup);
+    ``u_ctrl[k]`` records u_applied.
     """
     n = u_sched.shape[0]
     K, y1, ytmp, g, g0, g1, gend, disabled, u = _scratch()

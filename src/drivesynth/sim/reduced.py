@@ -43,6 +43,9 @@ from drivesynth.sim.derived import DERIVED
 from drivesynth.sim.reference import run_events
 from drivesynth.sim.result import SimulationResult
 
+__all__ = ["REF_RTOL", "ReducedSimulationResult", "default_atol", "finish", "initial_state", "simulate_reduced",
+           "to_detailed_layout"]
+
 REF_RTOL = 1e-10
 
 
@@ -152,14 +155,18 @@ class ReducedSimulationResult(SimulationResult):
         return SimulationResult.__getitem__(self, name)
 
     def columns(self):
+        """(name, unit, array) for every exported column: H_M's, then alpha_t [rad] and T_load [N m]."""
         cols = SimulationResult.columns(self)
         return cols + [(n, un, a) for n, (un, a) in self.extra.items()]
 
 
 def simulate_reduced(vehicle, scenario, rm, controller=None, *, method="fast", rtol=1e-6, atol=None,
                      ref=None, y_noise=None, y_quant=(0.0, 0.0), delay=0):
-    """Simulate H_m (``rm``, :func:`drivesynth.reduction.reduce` of ``vehicle``) on ``scenario``; see :func:`drivesynth.sim.simulate.simulate`."""
+    """Simulate H_m (``rm``, :func:`drivesynth.reduction.reduce` of ``vehicle``) on ``scenario``.
 
+    The arguments are :func:`drivesynth.sim.simulate.simulate`'s; ``rm`` must be built for this vehicle
+    (its spec hash), else InputError.
+    """
     if method not in ("fast", "reference"):
         raise InputError(f"method: unknown '{method}'; fix: use 'fast' or 'reference'")
     if rm.vehicle_hash != vehicle.spec_hash:
@@ -240,7 +247,8 @@ def to_detailed_layout(xr: np.ndarray) -> np.ndarray:
 
 
 def finish(run, method, wall):
-
+    """The :class:`ReducedSimulationResult` of a finished H_m run (H_M's columns, see the module docstring);
+    ``method`` "fast" or "reference", ``wall`` the run's wall time [s]."""
     n_out = int(run.cnt[K.C_OUT])
     xr = run.out_x[:n_out].copy()
     modes = run.out_mode[:n_out].copy()

@@ -25,10 +25,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.models.automaton import GUARD_INACTIVE
+from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.automaton import DETAILED
 from drivesynth.sim import kernel as K
+from drivesynth.sim.controllers import SampledController
+
+__all__ = ["REF_ATOL_FACTOR", "REF_RTOL", "run_events", "run_reference"]
 
 REF_RTOL = 1e-10
 REF_ATOL_FACTOR = 1e-4
@@ -61,8 +64,6 @@ def run_events(run, model, controller, ref, y_noise, y_quant, delay, *, rtol, at
 
     record(0.0, x.copy(), run.u_sched[0])
     if controller is not None:
-        from drivesynth.sim.controllers import SampledController
-
         sc = SampledController(controller, delay, run.u_sched[0, L.U_TE])
         run.u_cmd = np.zeros(run.n)
     for k in range(run.n):
@@ -81,7 +82,7 @@ def run_events(run, model, controller, ref, y_noise, y_quant, delay, *, rtol, at
             g_now = model.guards(x, u, mode, mem, P)
             slots = [s for s in range(ng) if g_now[s] < GUARD_INACTIVE and model.guard_fsm[s] not in frozen]
             events = [_make_event(model, s, u, mode, mem, P) for s in slots]
-            sol = solve_ivp(lambda tt, yy: model.rhs(yy, u, mode, mem, P), (t, t1), x.copy(),
+            sol = solve_ivp(lambda tt, yy, u=u: model.rhs(yy, u, mode, mem, P), (t, t1), x.copy(),
                             method=method, rtol=rtol, atol=atol, events=events,
                             dense_output=True)
             run.cnt[K.C_STEPS] += sol.t.size - 1

@@ -12,6 +12,8 @@ from drivesynth.base.io import atomic_write
 from drivesynth.models.detailed import layout as L
 from drivesynth.sim.derived import DERIVED
 
+__all__ = ["FSM_COLUMNS", "ClutchPowerCheck", "EnergyCheck", "SimulationResult"]
+
 FSM_COLUMNS = L.FSM_NAMES
 
 
@@ -30,6 +32,7 @@ class EnergyCheck:
     relative: float
 
     def as_dict(self):
+        """The check as a plain dict [J]."""
         return dict(self.__dict__)
 
 
@@ -43,11 +46,20 @@ class ClutchPowerCheck:
     by_state: dict = field(default_factory=dict)
 
     def as_dict(self):
+        """The check as a plain dict."""
         return dict(self.__dict__)
 
 
 @dataclass
 class SimulationResult:
+    """One run: the output trace (SI units, see :meth:`columns`), the discrete states, the event log,
+    the counters of the integrator and the physics checks.
+
+    ``result["name"]`` gives a column by name: ``time`` [s], a state of ``L.STATE_NAMES``, a derived
+    signal of :data:`~drivesynth.sim.derived.DERIVED`, an FSM of ``L.FSM_NAMES`` or an input of
+    ``L.INPUT_NAMES``.
+    """
+
     model: str                   # "H_M" (or "H_m")
     method: str                  # "fast" or "reference"
     scenario: str
@@ -85,10 +97,12 @@ class SimulationResult:
 
     @property
     def chatter(self) -> bool:
+        """Whether any sample froze a chattering FSM."""
         return self.counters["chatter_samples"] > 0
 
     @property
     def ok(self) -> bool:
+        """Whether the integrator finished the run (status "ok")."""
         return self.counters["status"] == "ok"
 
     def columns(self):
@@ -107,7 +121,8 @@ class SimulationResult:
         return cols
 
     def to_dataframe(self):
-        import pandas as pd
+        """The columns as a pandas DataFrame, headers ``name[unit]``."""
+        import pandas as pd  # pandas, a heavy import only the exports need: loaded on first use
 
         data = {}
         for n, un, a in self.columns():
@@ -136,20 +151,23 @@ class SimulationResult:
 
     # -- export --------------------------------------------------------------
     def to_csv(self, path):
+        """Write the columns to CSV at ``path`` (atomically; its folder must exist)."""
         df = self.to_dataframe()
         _write_out(path, lambda p: df.to_csv(p, index=False, float_format="%.10g"))
 
     def to_mat(self, path):
+        """Write the columns, the events and the units to a MATLAB .mat file at ``path`` (atomically)."""
         import scipy.io
 
         data = {}
-        for n, un, a in self.columns():
+        for n, _un, a in self.columns():
             data[n] = np.asarray(a)
         data["events"] = self.events
         data["units"] = np.array([f"{n}[{un}]" for n, un, _ in self.columns()], dtype=object)
         _write_out(path, lambda p: scipy.io.savemat(p, data, do_compression=True), suffix=".mat")
 
     def events_to_csv(self, path):
+        """Write :meth:`events_table` to CSV at ``path`` (atomically)."""
         import pandas as pd
 
         rows = self.events_table()
@@ -158,6 +176,7 @@ class SimulationResult:
         _write_out(path, lambda p: df.to_csv(p, index=False, float_format="%.12g"))
 
     def summary(self) -> dict:
+        """The run's metadata, counters and checks as plain data (duration [s], wall time [s])."""
         return {
             "model": self.model, "method": self.method, "scenario": self.scenario,
             "vehicle": self.vehicle, "vehicle_hash": self.vehicle_hash,

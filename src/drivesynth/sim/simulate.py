@@ -27,11 +27,14 @@ def simulate(vehicle, scenario, controller=None, *, method="fast", rtol=1e-6, at
     (:func:`drivesynth.reduction.reduce` of this vehicle); H_m runs on the solve_ivp event
     driver (see :mod:`drivesynth.sim.reduced`), ``P`` is ignored.
 
-    controller: None (open loop: the scenario's T_e is applied), a linear
-    controller with ``A, B, C, D, dt, u_min, u_max, x0`` (run inside the
-    compiled loop), or any object with ``dt``, ``reset()`` and
-    ``step(t, y, ref) -> T_e`` (called once per sample).  Measurements
-    y = [ω_e, ω_vehicle]; ``ref`` defaults to the scenario's T_e (the
+    controller: None (open loop: the scenario's T_e is applied), a
+    :class:`~drivesynth.sim.controllers.LinearController` (run inside the
+    compiled loop on H_M's fast path), or any
+    :class:`~drivesynth.sim.protocol.Controller`: ``dt`` [s], ``reset()`` and
+    ``step(t, y, ref, gear=None) -> T_e`` [N m], called once per sample with
+    the measurements y = [ω_e, ω_vehicle] [rad/s] and the engaged gear (the
+    optional capabilities are in :mod:`drivesynth.sim.protocol`).  ``ref``
+    defaults to the signals the controller names (the scenario's T_e, the
     driver's demand), shape (n_samples, n_ref).
     """
     if isinstance(model, ReducedModel):

@@ -57,21 +57,27 @@ class DetailedAutomaton(HybridAutomaton):
     guard_fsm = L.GUARD_FSM
 
     def rhs(self, x, u, mode, mem, P):
+        """dx/dt of H_M (:func:`drivesynth.models.detailed.rhs.rhs`), a new array."""
         return _rhs(x, u, mode, mem, P)
 
     def guards(self, x, u, mode, mem, P):
+        """The NG guards of the current mode (:func:`drivesynth.models.detailed.hybrid.guard_values`)."""
         return _guards(x, u, mode, mem, P)
 
     def apply(self, slot, t, x, u, mode, mem, P, ev, cnt):
+        """The transition of guard ``slot`` at ``t`` [s], then the cascade (hybrid.py)."""
         _apply(slot, t, x, u, mode, mem, P, ev, cnt)
 
     def freeze(self, fsm, mode, mem, cnt):
+        """Freeze the chattering FSM ``fsm`` until the next sample (hybrid.freeze)."""
         _freeze(fsm, mode, mem, cnt)
 
     def sample_update(self, t, x, u, mode, mem, P, ev, cnt):
+        """The segment repair and the input-driven transitions at the sample instant ``t`` [s] (hybrid.py)."""
         _sample_update(t, x, u, mode, mem, P, ev, cnt)
 
     def measure(self, x, noise, quant):
+        """H_M's measurements y = [omega_e, omega_vehicle] [rad/s] (:func:`measure`)."""
         return measure(x, noise, quant)
 
 

@@ -12,13 +12,18 @@ The side (Down / Free / Up) is a mode switched at the located contact;
 the relative speed ω_diff - ω_w at contact is logged as the impact speed.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["sma_elastic", "t_sma"]
 
 
 @njit_leaf
 def t_sma(P, seg, alpha_dw, domega):
-    """Semi-axle torque in side 0 Coupled-Down, 1 Free, 2 Coupled-Up [N m]."""
+    """Semi-axle torque T_sma (eqs. 14-16) [N m] in side ``seg``: 0 Coupled-Down, 1 Free, 2 Coupled-Up.
+
+    ``alpha_dw`` = α_diff - α_w [rad], ``domega`` = ω_diff - ω_w [rad/s].
+    """
     if seg == 1:
         return 0.0
     a = P[L.ALPHA_BL]
@@ -29,6 +34,7 @@ def t_sma(P, seg, alpha_dw, domega):
 
 @njit_leaf
 def sma_elastic(P, seg, alpha_dw):
+    """The elastic part k_sma (α_dw ∓ α) of eqs. 15-16 in side ``seg`` (0 in Free) [N m]; ``alpha_dw`` [rad]."""
     if seg == 1:
         return 0.0
     a = P[L.ALPHA_BL]

@@ -11,13 +11,18 @@ the breakpoints; the segment index is carried as a mode and switched at the
 located crossing.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["breakpoint", "springs_damping", "springs_elastic", "t_springs"]
 
 
 @njit_leaf
 def t_springs(P, seg, alpha, domega):
-    """Clutch-springs torque in segment ``seg`` (eq. 7) [N m]."""
+    """Clutch-springs torque T_springs (eq. 7) [N m] in segment ``seg`` (0..7).
+
+    ``alpha`` = α_springs [rad], ``domega`` = ω_clutch - ω_p [rad/s].
+    """
     off = int(P[L.SPR_OFF])
     k = P[off + 7 + seg]
     b = P[off + 15 + seg]
@@ -31,7 +36,7 @@ def t_springs(P, seg, alpha, domega):
 
 @njit_leaf
 def springs_elastic(P, seg, alpha):
-    """Static (elastic) part of eq. 7."""
+    """Static (elastic) part of eq. 7 [N m] in segment ``seg`` at α_springs = ``alpha`` [rad]."""
     off = int(P[L.SPR_OFF])
     k = P[off + 7 + seg]
     if seg == 0:
@@ -43,6 +48,7 @@ def springs_elastic(P, seg, alpha):
 
 @njit_leaf
 def springs_damping(P, seg):
+    """Damping B_fi of segment ``seg`` [N m s/rad] (eq. 7)."""
     return P[int(P[L.SPR_OFF]) + 15 + seg]
 
 

@@ -11,8 +11,10 @@ extended as an odd function (friction opposes motion), and its first point
 
 import numpy as np
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["bracket", "interp1", "t_fric", "t_fric_py"]
 
 
 @njit_leaf
@@ -80,7 +82,22 @@ def t_fric(P, omega_e, t_engine):
 
 
 def t_fric_py(vehicle_params, omega_e, t_engine):
-    """Vectorised Python-side T_fric, for plots and the H_m reduction."""
+    """Vectorised Python-side T_fric, for plots and the H_m reduction.
+
+    Parameters
+    ----------
+    vehicle_params : ndarray
+        The kernel's parameter vector (:func:`~drivesynth.models.detailed.params.build_params`).
+    omega_e : float or array_like
+        Engine speed(s) [rad/s].
+    t_engine : float
+        Engine temperature [degC].
+
+    Returns
+    -------
+    float or ndarray
+        T_fric [N m], the shape of ``omega_e``.
+    """
     w = np.atleast_1d(np.asarray(omega_e, dtype=float))
     out = np.array([t_fric(vehicle_params, float(v), float(t_engine)) for v in w])
     return out if np.ndim(omega_e) else float(out[0])

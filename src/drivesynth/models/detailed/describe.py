@@ -6,6 +6,8 @@ import math
 
 from drivesynth.models.detailed import layout as L
 
+__all__ = ["describe"]
+
 # states of each FSM that recur once the model has left its initial state:
 # the tire's Start (virgin loading) is left at the first |α_tire| > α_l/2 and
 # never re-entered, so the paper's count of 6048 = 3·8·3·7·3·4 uses 4 tire states.
@@ -13,6 +15,9 @@ _TRANSIENT = {"tire": {0}}
 
 
 def describe() -> dict:
+    """H_M's structure as plain data: continuous states with units, FSMs with their states, the
+    discrete-state count (recurring states, and including the transient tire Start), inputs with
+    units and the energy accumulators [J]."""
     fsms = []
     for i, name in enumerate(L.FSM_NAMES):
         states = L.FSM_STATES[name]

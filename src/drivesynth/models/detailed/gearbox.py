@@ -29,12 +29,13 @@ that jumps gears passes through the states between (2 -> 4 passes 3, 3 -> R
 passes N); N -> gear and gear -> N are one transition.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
 
+__all__ = ["ratio"]
 
 
 @njit_leaf
 def ratio(P, gear):
-    """Overall ratio r = τ_i τ_diff for gear -1..5 (0 in neutral)."""
+    """Overall ratio r = τ_i τ_diff (input speed / output speed) for gear -1..5 (0 in neutral)."""
     return P[int(P[L.RATIO_OFF]) + gear + 1]

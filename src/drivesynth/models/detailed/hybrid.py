@@ -14,13 +14,23 @@ branch, gearbox) change only here.
 
 import math
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_inline
-from drivesynth.models.detailed.clutch import t_clutch_max
+from drivesynth.models.detailed import layout as L
+from drivesynth.models.detailed.clutch import (
+    clutch_at_sample,
+    locked_torque_needed,
+    sign_nz,
+    t_clutch_max,
+    unfreeze_at_sample,
+)
 from drivesynth.models.detailed.clutch_springs import breakpoint
 from drivesynth.models.detailed.gearbox import ratio
 from drivesynth.models.detailed.rhs import clutch_torque_locked, kinetic_energy
 from drivesynth.models.detailed.tire import tire_elastic
+
+__all__ = ["CASCADE_TOL", "INF", "MAX_CASCADE", "apply_guard", "cascade", "freeze", "guard_rate", "guard_values",
+           "log_event", "merge_clutch", "next_gear", "repair_segments", "sample_update", "seg_lo_hi", "seg_of",
+           "shift_gear"]
 
 INF = 1e300
 CASCADE_TOL = 1e-10
@@ -146,6 +156,7 @@ def guard_rate(slot, mode, mem, dx):
 
 @njit_inline
 def log_event(ev, cnt, t, fsm, frm, to, val):
+    """Append (t [s], fsm, from, to, value) to the event log ``ev``; flag an overflow in ``cnt`` when full."""
     n = cnt[0]
     if n < ev.shape[0]:
         ev[n, 0] = t
@@ -160,7 +171,10 @@ def log_event(ev, cnt, t, fsm, frm, to, val):
 
 @njit_inline
 def merge_clutch(x, mem, P):
-    """Lock-up: ω_e = ω_clutch = momentum-weighted mean; the kinetic energy lost is booked."""
+    """Lock-up: ω_e = ω_clutch = momentum-weighted mean; the kinetic energy lost is booked [J].
+
+    Returns the slip speed removed, ω_e - ω_clutch before the merge [rad/s].
+    """
     je = P[L.J_E]
     jc = P[L.J_CLUTCH]
     we = x[L.OMEGA_E]
@@ -170,11 +184,6 @@ def merge_clutch(x, mem, P):
     x[L.OMEGA_E] = w
     x[L.OMEGA_CLUTCH] = w
     return we - wc
-
-
-@njit_inline
-def sign_nz(v):
-    return 1.0 if v >= 0.0 else -1.0
 
 
 @njit_inline
@@ -290,42 +299,63 @@ def next_gear(cur, req):
 
 @njit_inline
 def sample_update(t, x, u, mode, mem, P, g, ev, cnt):
-    """Input-driven transitions at a sample instant: gear lever, clutch pressure."""
+    """Input-driven transitions at a sample instant: gear lever, clutch pressure.
+
+    The gear takes one FSM step toward the lever (:func:`shift_gear`); then the clutch: a clutch
+    frozen by chatter in the previous sample is released (and locks up, merging the inertias, if
+    the speeds agree and it sticks), and the pressure moves the FSM
+    (:func:`~drivesynth.models.detailed.clutch.clutch_at_sample`); last, every guard already
+    negative fires (:func:`cascade`).
+
+    The clutch decisions are the functions H_m's ``sample_update``
+    (``drivesynth.models.reduced.hybrid``) calls too.  What differs, and why each model keeps its
+    own body around them: the state layout (ω_clutch at ``L.OMEGA_CLUTCH`` here, ``RL.OMEGA_C``
+    there), the locked-clutch torque (eq. 4 with the clutch springs here, eq. 31 with H_m's
+    T_load there), the lock-up merge (:func:`merge_clutch` over J_e, J_clutch here, J_e,
+    J_clutch_eq there), the cascade (every guard of H_M here, H_m's single clutch guard there),
+    the synchroniser reset of :func:`shift_gear` (on the primary axle here, on H_m's merged plate
+    there) and the non-finite state check (:func:`repair_segments` here, at the end there).
+
+    Parameters
+    ----------
+    t : float
+        The sample instant [s] (logged with the events).
+    x, mode, mem : ndarray
+        State [rad/s, rad, J], FSM states and FSM memory, changed in place.
+    u : ndarray, shape (NU,)
+        The inputs of the sample (gear lever, P_clutch [Pa], T_e [N m], ...).
+    P : ndarray
+        The kernel's parameter vector.
+    g : ndarray, shape (NG,)
+        Scratch for the guards.
+    ev, cnt : ndarray
+        Event log and counters.
+    """
     req = int(u[L.U_GEAR])
     cur = mode[L.M_GEAR]
     if req != cur:
         shift_gear(t, x, mode, mem, P, next_gear(cur, req), ev, cnt)
     cl = mode[L.M_CLUTCH]
+    dw = x[L.OMEGA_E] - x[L.OMEGA_CLUTCH]
+    t4 = t_stick = 0.0      # read by the decisions only when locked_torque_needed
+    if locked_torque_needed(cl, mem[L.MEM_SLIP_SIGN], u[L.U_PCLUTCH], dw):
+        t4 = clutch_torque_locked(x, u, mode, P)
+        t_stick = t_clutch_max(P, u[L.U_PCLUTCH]) * (1.0 + P[L.STICK_BAND])
     if cl == L.CLUTCH_SLIP and mem[L.MEM_SLIP_SIGN] == 0.0:
-        # unfreeze a clutch frozen by chatter in the previous sample
-        dw = x[L.OMEGA_E] - x[L.OMEGA_CLUTCH]
-        mem[L.MEM_SLIP_SIGN] = sign_nz(dw)
-        if abs(dw) < 1e-6:
-            t4 = clutch_torque_locked(x, u, mode, P)
-            if abs(t4) <= t_clutch_max(P, u[L.U_PCLUTCH]) * (1.0 + P[L.STICK_BAND]):
-                merge_clutch(x, mem, P)
-                mode[L.M_CLUTCH] = L.CLUTCH_CLOSE
-                log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_CLOSE, dw)
-                cl = L.CLUTCH_CLOSE
-    if u[L.U_PCLUTCH] <= 0.0:
-        if cl != L.CLUTCH_OPEN:
-            mode[L.M_CLUTCH] = L.CLUTCH_OPEN
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_OPEN, 0.0)
-    elif cl == L.CLUTCH_OPEN:
-        dw = x[L.OMEGA_E] - x[L.OMEGA_CLUTCH]
-        if dw != 0.0:
-            mode[L.M_CLUTCH] = L.CLUTCH_SLIP
-            mem[L.MEM_SLIP_SIGN] = sign_nz(dw)
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_SLIP, 0.0)
-        else:
-            t4 = clutch_torque_locked(x, u, mode, P)
-            if abs(t4) <= t_clutch_max(P, u[L.U_PCLUTCH]) * (1.0 + P[L.STICK_BAND]):
-                mode[L.M_CLUTCH] = L.CLUTCH_CLOSE
-                log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_CLOSE, 0.0)
-            else:
-                mode[L.M_CLUTCH] = L.CLUTCH_SLIP
-                mem[L.MEM_SLIP_SIGN] = sign_nz(t4)
-                log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_SLIP, 0.0)
+        # release a clutch frozen by chatter in the previous sample
+        sign, lock = unfreeze_at_sample(dw, t4, t_stick)
+        mem[L.MEM_SLIP_SIGN] = sign
+        if lock:
+            merge_clutch(x, mem, P)
+            mode[L.M_CLUTCH] = L.CLUTCH_CLOSE
+            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_CLOSE, dw)
+            cl = L.CLUTCH_CLOSE
+    to, sign = clutch_at_sample(cl, u[L.U_PCLUTCH], dw, t4, t_stick)
+    if to != cl:
+        mode[L.M_CLUTCH] = to
+        if to == L.CLUTCH_SLIP:
+            mem[L.MEM_SLIP_SIGN] = sign
+        log_event(ev, cnt, t, L.M_CLUTCH, cl, to, 0.0)
     cascade(t, x, u, mode, mem, P, g, ev, cnt)
 
 

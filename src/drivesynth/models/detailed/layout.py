@@ -7,6 +7,19 @@ paper), the per-FSM memory as ``mem`` and the exogenous inputs as ``u``.
 Everything here is a plain integer constant so numba folds it.
 """
 
+__all__ = ["OMEGA_E", "OMEGA_CLUTCH", "ALPHA_SPRINGS", "OMEGA_P", "ALPHA_P", "OMEGA_DIFF", "ALPHA_B", "OMEGA_B",
+           "ALPHA_DW", "OMEGA_W", "ALPHA_TIRE", "OMEGA_V", "NS", "W_IN", "W_DISS", "W_TIRE", "W_SLOPE", "NX",
+           "STATE_NAMES", "STATE_UNITS", "STATE_DESCRIPTIONS", "M_CLUTCH", "M_SPRINGS", "M_SUSP", "M_GEAR",
+           "M_BACKLASH", "M_TIRE", "NM", "CLUTCH_OPEN", "CLUTCH_SLIP", "CLUTCH_CLOSE", "TIRE_START", "TIRE_ONE",
+           "TIRE_TWO", "TIRE_THREE", "TIRE_FOUR", "FSM_NAMES", "FSM_STATES", "MEM_SLIP_SIGN", "MEM_TIRE_A0",
+           "MEM_TIRE_T0", "MEM_W_RESET", "NMEM", "U_TE", "U_TENG", "U_TBRAKE", "U_SLOPE", "U_PCLUTCH", "U_GEAR", "NU",
+           "INPUT_NAMES", "INPUT_UNITS", "G_SPR_LO", "G_SPR_HI", "G_SUSP_LO", "G_SUSP_HI", "G_BL_LO", "G_BL_HI",
+           "G_TIRE_A", "G_TIRE_B", "G_CLUTCH", "NG", "GUARD_FSM", "J_E", "J_CLUTCH", "CLUTCH_CAP", "MU_S",
+           "STICK_BAND", "J_P", "K_P", "B_P", "B_PS", "J_HAT", "B_HAT", "J_B", "K_LOW", "K_HIGH", "ALPHA_1", "B_LOW",
+           "B_HIGH", "K_SMA", "B_SMA", "ALPHA_BL", "J_W", "B_W", "K_LIN", "K_HYST", "ALPHA_L", "B_T", "R_EFF", "J_V",
+           "M_V", "G_ACC", "AIR_COEF", "T_ROLL", "V_EPS", "FR_NW", "FR_NT", "FR_OFF", "MU_N", "MU_OFF", "SPR_OFF",
+           "RATIO_OFF", "NSCALAR"]
+
 # --- continuous state x (Sec. 2): 12 states + energy accumulators -----------
 OMEGA_E = 0        # crankshaft speed omega_e [rad/s]                 eq. 2
 OMEGA_CLUTCH = 1   # clutch plate speed omega_clutch [rad/s]          eq. 6

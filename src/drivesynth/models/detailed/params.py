@@ -8,6 +8,9 @@ import numpy as np
 
 from drivesynth.models.detailed import layout as L
 
+__all__ = ["V_EPS_DEFAULT", "build_params", "clutch_cap", "default_atol", "overall_ratios", "springs_characteristic",
+           "springs_table"]
+
 V_EPS_DEFAULT = 0.05  # rad/s at the wheel (0.05 km/h): regularisation of Coulomb terms
 
 
@@ -18,14 +21,15 @@ def clutch_cap(veh) -> float:
 
 
 def overall_ratios(veh) -> np.ndarray:
-    """r = τ_i τ_diff for gears -1 (reverse), 0 (neutral), 1..5."""
+    """Overall ratios r = τ_i τ_diff (input / output speed) for gears -1 (reverse, < 0), 0 (neutral, 0), 1..5."""
     gb = veh.gearbox
     r = [-gb.reverse_ratio * gb.tau_diff, 0.0] + [g * gb.tau_diff for g in gb.ratios]
     return np.array(r, dtype=np.float64)
 
 
 def springs_table(veh):
-    """(breakpoints[7], stiffness[8], damping[8], T^i[8]) with T^i the characteristic at α_0^i."""
+    """(breakpoints[7] [rad], stiffness[8] [N m/rad], damping[8] [N m s/rad], T^i[8] [N m]) with T^i the
+    characteristic at α_0^i."""
     cs = veh.clutch_springs
     bp = np.asarray(cs.breakpoints, dtype=float)
     k = np.asarray(cs.stiffness, dtype=float)
@@ -73,7 +77,9 @@ def springs_characteristic(veh, alpha):
 
 
 def build_params(veh, v_eps: float = V_EPS_DEFAULT) -> np.ndarray:
-    """The kernel's parameter vector for ``veh``."""
+    """The kernel's parameter vector ``P`` for ``veh`` (contiguous float64): the scalars of layout.py in SI
+    units, then the friction, μ_d, clutch-spring and ratio tables at the offsets stored in ``P``; ``v_eps`` is
+    the regularisation speed of the Coulomb terms (rolling resistance, brake) [rad/s]."""
     e, c, gb, sa, w, ti, bo, su = (veh.engine, veh.clutch, veh.gearbox, veh.semi_axle,
                                    veh.wheel, veh.tire, veh.body, veh.suspension)
     P = np.zeros(L.NSCALAR)
@@ -144,7 +150,9 @@ def build_params(veh, v_eps: float = V_EPS_DEFAULT) -> np.ndarray:
 
 
 def default_atol(veh, torque_tol: float = 1e-3, speed_tol: float = 1e-5) -> np.ndarray:
-    """Absolute tolerances per state: speeds in rad/s, angles as torque_tol / stiffness."""
+    """Absolute tolerances of the physical states: speeds ``speed_tol`` [rad/s], each twist the angle [rad]
+    that moves its element's torque by ``torque_tol`` [N m] (torque_tol / stiffness; the clutch springs 20 x
+    tighter)."""
     atol = np.full(L.NS, speed_tol)
     kspr = min(veh.clutch_springs.stiffness)
     atol[L.ALPHA_SPRINGS] = torque_tol / max(kspr, 1e-9) * 0.05

@@ -4,8 +4,8 @@ Every torque law lives in its subsystem module; this file only wires them
 together and adds the energy accumulators (x[12:16]).
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_inline
+from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.backlash import t_sma
 from drivesynth.models.detailed.body import t_air, t_roll, t_slope
 from drivesynth.models.detailed.clutch import t_clutch_locked, t_clutch_slip
@@ -16,10 +16,13 @@ from drivesynth.models.detailed.suspension import susp_damping, t_susp
 from drivesynth.models.detailed.tire import tire_elastic
 from drivesynth.models.detailed.wheel import t_brake_applied
 
+__all__ = ["clutch_torque_locked", "kinetic_energy", "potential_energy", "rhs", "springs_potential", "susp_potential"]
+
 
 @njit_inline
 def rhs(x, u, mode, mem, P, dx):
-    """Fill dx with dx/dt (all NX components)."""
+    """Fill ``dx`` with dx/dt of H_M (all NX components): accelerations [rad/s^2], twist rates [rad/s] and
+    powers [W] at the state ``x`` (speeds [rad/s], twists [rad]) with the inputs ``u`` held (layout.py)."""
     we = x[L.OMEGA_E]
     wc = x[L.OMEGA_CLUTCH]
     wp = x[L.OMEGA_P]
@@ -98,7 +101,7 @@ def rhs(x, u, mode, mem, P, dx):
 
 @njit_inline
 def clutch_torque_locked(x, u, mode, P):
-    """T_clutch of eq. 4 at state x (the torque a locked clutch must carry)."""
+    """T_clutch of eq. 4 at state x [N m] (the torque a locked clutch must carry)."""
     tfr = t_fric(P, x[L.OMEGA_E], u[L.U_TENG])
     ts = t_springs(P, mode[L.M_SPRINGS], x[L.ALPHA_SPRINGS],
                    x[L.OMEGA_CLUTCH] - x[L.OMEGA_P])
@@ -120,7 +123,7 @@ def potential_energy(x, mode, P):
 
 @njit_inline
 def springs_potential(P, alpha):
-    """∫_0^α T_springs,static dα for the 8-segment characteristic."""
+    """∫_0^α T_springs,static dα [J] for the 8-segment characteristic; ``alpha`` [rad]."""
     off = int(P[L.SPR_OFF])
     e = 0.0
     # walk from 0 to alpha through the segments
@@ -151,6 +154,7 @@ def springs_potential(P, alpha):
 
 @njit_inline
 def susp_potential(P, alpha_b):
+    """Elastic energy of the engine suspensions [J] at the block angle ``alpha_b`` [rad] (eq. 9)."""
     a1 = P[L.ALPHA_1]
     kl = P[L.K_LOW]
     aa = abs(alpha_b)
@@ -162,6 +166,7 @@ def susp_potential(P, alpha_b):
 
 @njit_inline
 def kinetic_energy(x, P):
+    """Kinetic energy of every inertia of H_M [J] at state ``x``."""
     return 0.5 * (P[L.J_E] * x[L.OMEGA_E] ** 2 + P[L.J_CLUTCH] * x[L.OMEGA_CLUTCH] ** 2
                   + P[L.J_P] * x[L.OMEGA_P] ** 2 + P[L.J_HAT] * x[L.OMEGA_DIFF] ** 2
                   + P[L.J_B] * x[L.OMEGA_B] ** 2 + P[L.J_W] * x[L.OMEGA_W] ** 2

@@ -15,13 +15,18 @@ close with the ω_b term of eq. 10.  The text calls this "8-states" but eq. 9
 and Fig. 12 define three regimes; three are implemented.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["susp_damping", "t_susp"]
 
 
 @njit_leaf
 def t_susp(P, seg, alpha_b, omega_b):
-    """Engine-suspension torque (eq. 9) in segment 0 High1, 1 Low, 2 High2 [N m]."""
+    """Engine-suspension torque T_susp (eq. 9) [N m] in segment ``seg``: 0 High1, 1 Low, 2 High2.
+
+    ``alpha_b`` [rad], ``omega_b`` [rad/s]: the cylinder block's roll angle and speed.
+    """
     a1 = P[L.ALPHA_1]
     if seg == 1:
         return P[L.K_LOW] * alpha_b + P[L.B_LOW] * omega_b
@@ -32,6 +37,7 @@ def t_susp(P, seg, alpha_b, omega_b):
 
 @njit_leaf
 def susp_damping(P, seg):
+    """Damping of the suspension regime ``seg`` [N m s/rad]: B_low in Low, B_high otherwise (eq. 9)."""
     if seg == 1:
         return P[L.B_LOW]
     return P[L.B_HIGH]

@@ -21,13 +21,16 @@ for Two/Four, the opposite of the text (One follows Start at α_l/2 with
 labels Start -> One would not change the stiffness at all.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["tire_elastic"]
 
 
 @njit_leaf
 def tire_elastic(P, branch, alpha_tire, a0, t0):
-    """Static part of T̂_tire in ``branch`` with branch origin (a0, t0) [N m]."""
+    """Static part of T̂_tire [N m] (eqs. 20-22) in ``branch`` with branch origin (``a0`` [rad], ``t0`` [N m]);
+    ``alpha_tire`` [rad]."""
     if branch == L.TIRE_START:
         return P[L.K_HYST] * alpha_tire
     if branch == L.TIRE_ONE or branch == L.TIRE_THREE:

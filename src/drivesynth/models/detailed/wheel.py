@@ -7,12 +7,15 @@ T_brake · sat(ω_w / ε) (ε = ``V_EPS``) so that it opposes motion and vanishe
 continuously at standstill instead of driving the wheel backwards.
 """
 
-from drivesynth.models.detailed import layout as L
 from drivesynth.base.jit import njit_leaf
+from drivesynth.models.detailed import layout as L
+
+__all__ = ["sat", "t_brake_applied"]
 
 
 @njit_leaf
 def sat(v, eps):
+    """sat(v / eps): v / eps clipped to [-1, 1], the regularised sign of a Coulomb term."""
     if v > eps:
         return 1.0
     if v < -eps:
@@ -22,4 +25,5 @@ def sat(v, eps):
 
 @njit_leaf
 def t_brake_applied(P, t_brake, omega_w):
+    """The brake torque acting on the wheel [N m]: ``t_brake`` [N m] times sat(ω_w / ε), ``omega_w`` [rad/s]."""
     return t_brake * sat(omega_w, P[L.V_EPS])

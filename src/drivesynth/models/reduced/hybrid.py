@@ -46,7 +46,14 @@ import numpy as np
 
 from drivesynth.models.automaton import HybridAutomaton, measure_speeds
 from drivesynth.models.detailed import layout as L
+from drivesynth.models.detailed.clutch import clutch_at_sample, locked_torque_needed, unfreeze_at_sample
+from drivesynth.models.detailed.crankshaft import t_fric
+from drivesynth.models.detailed.params import build_params
 from drivesynth.models.reduced import layout as RL
+
+__all__ = ["REDUCED", "HmParams", "ReducedEvents", "apply_clutch", "cascade", "friction", "guard",
+           "kinetic_energy", "next_gear", "rhs", "road_load", "sample_update", "shift_gear", "slip_torque",
+           "torques"]
 
 INF = 1e300
 CASCADE_TOL = 1e-10
@@ -84,9 +91,6 @@ class HmParams:
         self.table = None
         if getattr(rm, "friction_model", "line") == "table":
             # diagnostic variant: H_M's T_fric table at the input's t_engine instead of the line
-            from drivesynth.models.detailed.crankshaft import t_fric
-            from drivesynth.models.detailed.params import build_params
-
             self.table = build_params(veh)
             self.t_fric = t_fric
         self.J_e = rm.J_e
@@ -268,37 +272,57 @@ def shift_gear(t, x, mode, mem, P: HmParams, new, ev, cnt):
 
 
 def sample_update(t, x, u, mode, mem, P: HmParams, ev, cnt):
-    """Input-driven transitions at a sample instant: gear lever, clutch pressure (as H_M)."""
+    """Input-driven transitions at a sample instant: gear lever, clutch pressure (as H_M).
+
+    The clutch decisions are H_M's own compiled functions, called from here
+    (:func:`~drivesynth.models.detailed.clutch.unfreeze_at_sample`,
+    :func:`~drivesynth.models.detailed.clutch.clutch_at_sample`), so both models move the clutch
+    FSM by one rule.  What differs from ``drivesynth.models.detailed.hybrid.sample_update``, and
+    why this body is H_m's own: the state layout (ω_clutch at ``RL.OMEGA_C``), the locked-clutch
+    torque (eq. 31, with T_load and the plate's B_p ω_c), the stick threshold from H_m's
+    ``cap_s`` and ``band``, the lock-up merge over J_e and J_clutch_eq (:func:`merge_clutch`),
+    the cascade over H_m's single clutch guard, the synchroniser reset of :func:`shift_gear` on
+    the merged plate, and the non-finite state check at the end (H_M makes it in
+    ``repair_segments``).
+
+    Parameters
+    ----------
+    t : float
+        The sample instant [s] (logged with the events).
+    x, mode, mem : ndarray
+        H_m's state (layout.py) [rad, rad/s, J], the FSM states and memory, changed in place.
+    u : ndarray, shape (NU,)
+        The inputs of the sample (gear lever, P_clutch [Pa], T_e [N m], ...).
+    P : HmParams
+        H_m's parameters.
+    ev, cnt : ndarray
+        Event log and counters.
+    """
     req = int(u[L.U_GEAR])
     cur = int(mode[L.M_GEAR])
     if req != cur:
         shift_gear(t, x, mode, mem, P, next_gear(cur, req), ev, cnt)
     cl = int(mode[L.M_CLUTCH])
+    dw = x[RL.OMEGA_E] - x[RL.OMEGA_C]
+    t4 = t_stick = 0.0      # read by the decisions only when locked_torque_needed
+    if locked_torque_needed(cl, mem[L.MEM_SLIP_SIGN], u[L.U_PCLUTCH], dw):
+        t4 = clutch_torque_locked(x, u, mode, P)
+        t_stick = P.cap_s * u[L.U_PCLUTCH] * (1.0 + P.band)
     if cl == L.CLUTCH_SLIP and mem[L.MEM_SLIP_SIGN] == 0.0:
-        dw = x[RL.OMEGA_E] - x[RL.OMEGA_C]
-        mem[L.MEM_SLIP_SIGN] = _sign_nz(dw)
-        if abs(dw) < 1e-6 and _fits(x, u, mode, P):
+        # release a clutch frozen by chatter in the previous sample
+        sign, lock = unfreeze_at_sample(dw, t4, t_stick)
+        mem[L.MEM_SLIP_SIGN] = sign
+        if lock:
             merge_clutch(x, mem, P)
             mode[L.M_CLUTCH] = L.CLUTCH_CLOSE
             log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_CLOSE, dw)
             cl = L.CLUTCH_CLOSE
-    if u[L.U_PCLUTCH] <= 0.0:
-        if cl != L.CLUTCH_OPEN:
-            mode[L.M_CLUTCH] = L.CLUTCH_OPEN
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_OPEN, 0.0)
-    elif cl == L.CLUTCH_OPEN:
-        dw = x[RL.OMEGA_E] - x[RL.OMEGA_C]
-        if dw != 0.0:
-            mode[L.M_CLUTCH] = L.CLUTCH_SLIP
-            mem[L.MEM_SLIP_SIGN] = _sign_nz(dw)
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_SLIP, 0.0)
-        elif _fits(x, u, mode, P):
-            mode[L.M_CLUTCH] = L.CLUTCH_CLOSE
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_CLOSE, 0.0)
-        else:
-            mode[L.M_CLUTCH] = L.CLUTCH_SLIP
-            mem[L.MEM_SLIP_SIGN] = _sign_nz(clutch_torque_locked(x, u, mode, P))
-            log_event(ev, cnt, t, L.M_CLUTCH, cl, L.CLUTCH_SLIP, 0.0)
+    to, sign = clutch_at_sample(cl, u[L.U_PCLUTCH], dw, t4, t_stick)
+    if to != cl:
+        mode[L.M_CLUTCH] = to
+        if to == L.CLUTCH_SLIP:
+            mem[L.MEM_SLIP_SIGN] = sign
+        log_event(ev, cnt, t, L.M_CLUTCH, cl, to, 0.0)
     cascade(t, x, u, mode, mem, P, ev, cnt)
     if not math.isfinite(x[0]):
         cnt[2] = 2

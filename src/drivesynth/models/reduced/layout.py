@@ -12,6 +12,9 @@ event log, the result and the controller interface are the same; the FSMs H_m
 does not have (clutch springs, suspension, backlash, tire) hold ``ABSENT``.
 """
 
+__all__ = ["ALPHA_T", "OMEGA_E", "OMEGA_C", "OMEGA_V", "NS", "W_IN", "W_DISS", "W_SLOPE", "NX", "STATE_NAMES",
+           "STATE_UNITS", "SS_STATES", "SS_INPUTS", "SS_OUTPUTS", "ABSENT", "G_CLUTCH", "NG"]
+
 ALPHA_T = 0     # driveline torsion at the wheel side alpha_t [rad]             eq. 35
 OMEGA_E = 1     # crankshaft + flywheel speed omega_e [rad/s]                   eq. 29
 OMEGA_C = 2     # clutch plate + primary axle speed omega_clutch [rad/s]        eq. 34

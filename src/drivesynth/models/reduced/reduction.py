@@ -31,13 +31,26 @@ is 1/J_1 (J_clutch there is the equivalent inertia of eq. 32).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from drivesynth.models.detailed.params import build_params, clutch_cap, overall_ratios, springs_characteristic
+from drivesynth.base.errors import InputError
+from drivesynth.models.detailed.clutch import mu_d
+from drivesynth.models.detailed.crankshaft import t_fric
+from drivesynth.models.detailed.params import (
+    V_EPS_DEFAULT,
+    build_params,
+    clutch_cap,
+    overall_ratios,
+    springs_characteristic,
+)
 from drivesynth.models.reduced import layout as RL
+
+__all__ = ["ALL_GEARS", "FORWARD_GEARS", "N_FIT", "T_ENGINE_LIN", "DampingFit", "GearModel", "ReducedModel",
+           "a_matrix", "analytic", "clutch_spring_line", "friction_line", "mu_d_constant", "parallel", "stiffness"]
 
 T_ENGINE_LIN = 110.0        # degC: temperature of the T_fric linearisation (Sec. 4.1)
 N_FIT = 2001                # points of the uniform grids of the least-squares fits
@@ -62,8 +75,6 @@ def friction_line(veh, t_engine: float = T_ENGINE_LIN, n: int = N_FIT):
     continuous L2 fit over the interval.  Returns (b_e, T_offset, info) with
     the rms and largest deviation of the line from the table.
     """
-    from drivesynth.models.detailed.crankshaft import t_fric
-
     P = build_params(veh)
     w = np.linspace(veh.engine.idle_speed, veh.engine.max_speed, n)
     tf = np.array([t_fric(P, float(v), float(t_engine)) for v in w])
@@ -105,8 +116,6 @@ def mu_d_constant(veh, n: int = N_FIT) -> float:
     slips from about the idle speed down to zero, which is where the clutch
     of a drive spends its slip time.
     """
-    from drivesynth.models.detailed.clutch import mu_d
-
     P = build_params(veh)
     s = np.linspace(0.0, veh.engine.idle_speed, n)
     return float(np.mean([mu_d(P, float(v)) for v in s]))
@@ -151,6 +160,7 @@ class DampingFit:
     hm_events_after_step: list = field(default_factory=list)
 
     def as_dict(self):
+        """The fit as a plain dict."""
         return dict(self.__dict__)
 
 
@@ -197,11 +207,9 @@ class ReducedModel:
     fits: dict = field(default_factory=dict)   # friction / spring line diagnostics
     friction_model: str = "line"  # "line": eq. 29 (H_m); "table": H_M's T_fric table (diagnostic only)
 
-    def with_table_friction(self) -> "ReducedModel":
+    def with_table_friction(self) -> ReducedModel:
         """A diagnostic copy of H_m that uses H_M's T_fric table (at the input's t_engine) instead of the
         line of eq. 29, to separate the error of the friction linearisation from the rest of the reduction."""
-        import dataclasses
-
         return dataclasses.replace(self, friction_model="table")
 
     # -- per gear ------------------------------------------------------------
@@ -211,14 +219,14 @@ class ReducedModel:
         return self.J_e + self.J_clutch_eq
 
     def gear_model(self, gear: int) -> GearModel:
-        from drivesynth.base.errors import InputError
-
+        """The :class:`GearModel` of ``gear`` (-1, 1..5); InputError for neutral or an unknown gear."""
         if gear not in self.gears:
             raise InputError(f"gear: {gear} has no closed-clutch linear system; fix: use one of "
                              f"{', '.join(str(g) for g in sorted(self.gears))} (0 is neutral)")
         return self.gears[gear]
 
     def A(self, gear: int) -> np.ndarray:
+        """A_i of eq. 44 for ``gear`` (3 x 3, x = (α_t [rad], ω_e [rad/s], ω_v [rad/s]))."""
         gm = self.gear_model(gear)
         return self.a_with(gear, gm.b)
 
@@ -228,15 +236,17 @@ class ReducedModel:
         return a_matrix(gm.ratio, gm.k, b, self.J_1, self.J_v_eq, self.b_e, self.B_p, self.b_v_eq)
 
     def B(self, gear: int | None = None) -> np.ndarray:
+        """B_i of eq. 45 (3 x 2, inputs T_e - T_offset and the road load [N m]); the same in every gear."""
         return np.array([[0.0, 0.0], [1.0 / self.J_1, 0.0], [0.0, -1.0 / self.J_v_eq]])
 
     @staticmethod
     def C() -> np.ndarray:
+        """C of eq. 42: the measured ω_e and ω_v [rad/s]."""
         return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 
     def statespace(self, gear: int):
         """The closed-clutch system of gear ``gear`` as a ``control.StateSpace`` with named signals."""
-        import control
+        import control  # python-control, a heavy import: loaded on first use
 
         return control.ss(self.A(gear), self.B(gear), self.C(), np.zeros((2, 2)),
                           states=list(RL.SS_STATES), inputs=list(RL.SS_INPUTS),
@@ -261,13 +271,15 @@ class ReducedModel:
         return 0.5 * (self.J_1 * we * we + self.J_v_eq * wv * wv + self.gears[gear].k * a * a)
 
     def energy_rate(self, gear: int, x) -> float:
-        """d/dt of :meth:`energy` along ẋ = A_i x (inputs zero): −(b_e+B_p) ω_e² − b (ω_e/r − ω_v)² − b_v ω_v²."""
+        """d/dt of :meth:`energy` [W] along ẋ = A_i x (inputs zero):
+        −(b_e+B_p) ω_e² − b (ω_e/r − ω_v)² − b_v ω_v²."""
         H = np.diag([self.gears[gear].k, self.J_1, self.J_v_eq])
         x = np.asarray(x, float)
         return float(x @ H @ (self.A(gear) @ x))
 
     # -- export --------------------------------------------------------------
     def to_dict(self) -> dict:
+        """H_m as plain data (JSON-ready): parameters, per-gear matrices and shuffle modes, fits, units."""
         gears = []
         rev = None
         for g in sorted(self.gears, key=lambda v: (v < 0, v)):
@@ -302,8 +314,6 @@ class ReducedModel:
 
 def analytic(veh) -> ReducedModel:
     """Every parameter of H_m that follows from H_M by formula; b_i left at NaN."""
-    from drivesynth.models.detailed.params import V_EPS_DEFAULT
-
     e, c, gb, bo, ti, w = veh.engine, veh.clutch, veh.gearbox, veh.body, veh.tire, veh.wheel
     b_e, t_off, fr_info = friction_line(veh)
     K, rng, k_info = clutch_spring_line(veh)
