@@ -5,12 +5,12 @@ from __future__ import annotations
 import re
 
 import pytest
+from test_regress import CAMPAIGN
 
-from drivesynth.report import html as report_html
 from drivesynth.cli import main as report_main
 from drivesynth.cli import main as verify_main
-
-from test_regress import CAMPAIGN
+from drivesynth.report import html as report_html
+from drivesynth.report.markup import anchor as report_anchor
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def test_report_contents(verified):
     for r in summary["requirements"]:
         assert f'id="req-{r["id"]}"' in text, r["id"]
         if r["worst_case"]:
-            anchor = report_html._anchor(r["worst_case"]["case_id"])
+            anchor = report_anchor(r["worst_case"]["case_id"])
             assert f'href="#{anchor}"' in text and f'id="{anchor}"' in text
     for section in ("What was verified", "Requirements", "Distribution of every index", "Worst cases",
                     "Backlash crossings", "H_m against", "Energy residuals"):
@@ -66,7 +66,7 @@ def test_failed_report_leaves_previous_file(verified, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("interrupted")
 
-    monkeypatch.setattr(report_html, "_section_energy", boom)
+    monkeypatch.setattr(report_html, "section_energy", boom)
     with pytest.raises(RuntimeError):
         report_html.write_report(out, compare_models=False)
     assert p.read_text() == "previous report"

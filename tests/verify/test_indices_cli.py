@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from drivesynth.verify import iso2631
 from drivesynth.cli import main
+from drivesynth.verify import iso2631
 
 FS, T0, ZETA, FD, DELTA, A0 = 1000.0, 1.0, 0.1, 5.0, 2.0, 0.5
 

@@ -16,14 +16,21 @@ import pytest
 from verify_helpers import write
 
 from drivesynth.base.errors import SpecError
+from drivesynth.cli import main
 from drivesynth.models.detailed import layout as L
 from drivesynth.sim.simulate import simulate
-from drivesynth.spec import campaign_path, default_vehicle_path, load_campaign, load_scenario, load_vehicle, scenario_path
+from drivesynth.spec import (
+    campaign_path,
+    default_vehicle_path,
+    load_campaign,
+    load_scenario,
+    load_vehicle,
+    scenario_path,
+)
 from drivesynth.spec.common import repo_root
 from drivesynth.synth import gains
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.cases import expand
-from drivesynth.cli import main
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS, is_manoeuvre, manoeuvre_indices, manoeuvre_start
 
 GAINS = repo_root() / "controllers" / "gains"
@@ -223,8 +230,8 @@ BAD_PLANS = [
      'controllers = ["open_loop", "shift"]\nscenarios = ["plan_shift", "tip_in"]',
      "sweep[0].controllers[1]: is the shift plan shift.json, which plays its own schedule and cannot run "
      "scenario tip_in"),
-    ('scenarios = ["plan_shift"]\n', 'scenarios = ["plan_shift"]\nspeeds_kmh = [40.0]\n', "sweep[0].speeds_kmh: moves scenario plan_shift off its plan's "
-     "condition"),
+    ('scenarios = ["plan_shift"]\n', 'scenarios = ["plan_shift"]\nspeeds_kmh = [40.0]\n',
+     "sweep[0].speeds_kmh: moves scenario plan_shift off its plan's condition"),
     ('plan = "SHIFT"', 'plan = "SHIFT"\nfile = "tip_in_2nd"', "scenarios.plan_shift.plan: needs exactly one of file, "
      "spec and plan"),
     ('plan = "SHIFT"', f'plan = "{GAINS / "lqr_default.json"}"', "scenarios.plan_shift.plan: is a lqr gain file, "

@@ -9,8 +9,8 @@ import pytest
 from verify_helpers import CONTROLLERS, SMALL, write
 
 from drivesynth.base.errors import SpecError
-from drivesynth.spec.requirements import Requirements
 from drivesynth.cli import main
+from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.run import verify_campaign
 from drivesynth.verify.verdicts import case_verdicts, evaluate, index_statistics
 
@@ -153,7 +153,8 @@ def test_verify_cli_writes_reports_and_exit_codes(tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "PASS" in text and "wrote" in text
-    assert sorted(p.name for p in out.iterdir()) == ["index.html", "indices.csv", "summary.json"]   # no temporary files left
+    # no temporary files left
+    assert sorted(p.name for p in out.iterdir()) == ["index.html", "indices.csv", "summary.json"]
     s = json.loads((out / "summary.json").read_text())
     assert s["verdict"] == "pass" and s["campaign"]["n_cases"] == 10
     assert {r["id"] for r in s["requirements"]} >= {"sim_ok", "backlash_once", "shuffle_first_pp"}
@@ -179,8 +180,8 @@ def test_verify_cli_exit_1_on_a_failing_requirement(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert rc == 1 and s["verdict"] == "fail"
     bad = next(r for r in s["requirements"] if r["id"] == "backlash_once")
-    assert bad["verdict"] == "fail" and bad["margin"] < 0 and bad["worst_case"]["replay"].endswith("--case "
-                                                                                                  + bad["worst_case"]["case_id"])
+    assert bad["verdict"] == "fail" and bad["margin"] < 0
+    assert bad["worst_case"]["replay"].endswith("--case " + bad["worst_case"]["case_id"])
 
 
 def test_saturation_is_judged_against_a_speed_dependent_limit(tmp_path):

@@ -63,7 +63,8 @@ def cmd_design(args) -> int:
             K = d["lqr"]["K"][0]
             so, sc = d["loop"]["shuffle_open_loop"], d["loop"]["shuffle_closed_loop"]
             print(f"  {g:>4}  [{K[0]:9.3f} {K[1]:8.3f} {K[2]:8.4f}]"
-                  f"                     {so['f_d_hz']:.2f} Hz / {so['zeta']:.3f} -> {sc['f_d_hz']:.2f} Hz / {sc['zeta']:.3f}"
+                  f"                     {so['f_d_hz']:.2f} Hz / {so['zeta']:.3f}"
+                  f" -> {sc['f_d_hz']:.2f} Hz / {sc['zeta']:.3f}"
                   f"     {d['loop']['spectral_radius']:.5f}")
     for p in written:
         print(f"  wrote {p}")

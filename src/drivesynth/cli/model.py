@@ -115,8 +115,8 @@ def _print_summary(res, args):
 
 
 def cmd_reduce(args):
-    from drivesynth.reduction import reduce
     from drivesynth.base.io import atomic_write_text
+    from drivesynth.reduction import reduce
 
     if args.out is not None:
         p = Path(args.out)
@@ -145,7 +145,8 @@ def cmd_reduce(args):
     print(f"  J_e {rm.J_e:.4g}, J_clutch_eq {rm.J_clutch_eq:.4g}, J_v_eq {rm.J_v_eq:.5g} kg m^2; "
           f"b_v_eq {rm.b_v_eq:.4g} N m s/rad; mu_d {rm.mu_d:.4g}")
     print()
-    print("  gear   ratio   k_i[N m/rad]  b_i[N m s/rad]  f_n[Hz]  f_d[Hz]  zeta   |  H_M f_d[Hz]  zeta   f_d err  fit resid")
+    print("  gear   ratio   k_i[N m/rad]  b_i[N m s/rad]  f_n[Hz]  f_d[Hz]  zeta   |  H_M f_d[Hz]  zeta   f_d err"
+          "  fit resid")
     rows = d["gears"] + ([d["reverse"]] if d["reverse"] else [])
     for g in rows:
         f = g["b_fit"] or {}
@@ -161,8 +162,8 @@ def cmd_reduce(args):
 
 def cmd_compare(args):
     from drivesynth.report.comparison import write_comparison
-    from drivesynth.verify.agreement import SCENARIOS
     from drivesynth.spec import load_scenario, scenario_path
+    from drivesynth.verify.agreement import SCENARIOS
 
     default = args.out is None
     out = Path("reports/compare" if default else args.out)
@@ -212,7 +213,8 @@ def add_parsers(sub) -> None:
 
     s = sub.add_parser("simulate", help="simulate a scenario on H_M")
     s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
-    s.add_argument("--scenario", default="tip_in_2nd", help="scenario file or name in specs/scenarios (default: tip_in_2nd)")
+    s.add_argument("--scenario", default="tip_in_2nd",
+                   help="scenario file or name in specs/scenarios (default: tip_in_2nd)")
     s.add_argument("--method", choices=("fast", "reference"), default="fast",
                    help="fast: compiled event-locating DP5; reference: scipy solve_ivp DOP853 at 1e-10")
     s.add_argument("--out", help="trace file: .csv (columns name[unit]) or .mat")
@@ -224,7 +226,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--controller", help="gain file .json from drivesynth design (default: open loop)")
     s.set_defaults(func=cmd_simulate)
 
-    s = sub.add_parser("reduce", help="the reduced model H_m of a vehicle (Sec. 4): parameters and per-gear linear systems")
+    s = sub.add_parser("reduce",
+                       help="the reduced model H_m of a vehicle (Sec. 4): parameters and per-gear linear systems")
     s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
     s.add_argument("--b-method", choices=("lsq", "decay"), default="lsq",
                    help="identification of b_i on H_M: lsq (least squares of the step response, default) "
@@ -233,7 +236,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--out", help="write the model as JSON to this .json file")
     s.set_defaults(func=cmd_reduce)
 
-    s = sub.add_parser("compare", help="H_m against H_M (Sec. 4.6): shuffle per gear, clutch timing, steady state, plots")
+    s = sub.add_parser("compare",
+                       help="H_m against H_M (Sec. 4.6): shuffle per gear, clutch timing, steady state, plots")
     s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
     s.add_argument("--out", help="folder for comparison.json and one PNG per scenario (default: reports/compare)")
     s.add_argument("--scenario", action="append",

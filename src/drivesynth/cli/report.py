@@ -9,7 +9,6 @@ report 0 written, 2 bad input.  The stages are imported inside the commands (a f
 
 from __future__ import annotations
 
-
 from drivesynth.base.errors import InputError
 
 

@@ -14,10 +14,7 @@ import math
 from pathlib import Path
 
 from drivesynth.base.errors import InputError
-from drivesynth.verify.catalogue import INDEX_UNITS, TRACE_ACC, TRACE_TIME
-
-
-
+from drivesynth.verify.catalogue import EVENT_RENAMED, TRACE_ACC, TRACE_TIME, unit
 
 # --------------------------------------------------------------------------
 # verify
@@ -95,7 +92,8 @@ def cmd_verify(args) -> int:
         print(f"PASS: {len(v.verdicts)} requirements")
     else:
         print(f"FAIL: {s['n_failed']} of {len(v.verdicts)} requirements "
-              f"(replay a worst case with: {next(r for r in v.verdicts if r['verdict'] == 'fail')['worst_case']['replay']})")
+              f"(replay a worst case with: "
+              f"{next(r for r in v.verdicts if r['verdict'] == 'fail')['worst_case']['replay']})")
     return v.exit_code
 
 
@@ -178,13 +176,12 @@ def cmd_indices(args) -> int:
           + (", ".join(f"{e['t0']:.3f}" for e in d["events"]) or "-") + " s")
     print("whole trace:")
     for k in ("vdv", "rms_w", "mtvv", "crest_factor", "peak_jerk"):
-        print(f"  {k:<22} {_fmt(d[k], 5):>10} {INDEX_UNITS.get(k, '')}")
+        print(f"  {k:<22} {_fmt(d[k], 5):>10} {unit(k)}")
     for i, e in enumerate(d["events"], start=1):
         print(f"event {i} at {e['t0']:.3f} s:")
         for k in ("response_delay", "rise_time", "peak_jerk", "first_shuffle_pp", "shuffle_frequency_hz",
                   "damping_ratio", "settling_time", "overshoot", "shuffle_band_energy", "vdv", "delta"):
-            unit = INDEX_UNITS.get("event_" + k if k in ("peak_jerk", "vdv") else k, "")
-            print(f"  {k:<22} {_fmt(e[k], 5):>10} {unit}")
+            print(f"  {k:<22} {_fmt(e[k], 5):>10} {unit(EVENT_RENAMED.get(k, k))}")
     return 0
 
 
@@ -198,7 +195,8 @@ def add_parsers(sub) -> None:
     s = sub.add_parser("verify", help="run a verification campaign on H_M and judge its requirements",
                        description="Run a campaign (controllers x scenarios x gears x speeds x parameter spread) on "
                        "the detailed model and judge the requirements. Writes DIR/indices.csv, "
-                       "DIR/summary.json and the report DIR/index.html. Exit 0 all pass, 1 a requirement fails, 2 bad input.")
+                       "DIR/summary.json and the report DIR/index.html. Exit 0 all pass, 1 a requirement fails, "
+                       "2 bad input.")
     s.add_argument("campaign", nargs="?", default=None,
                    help="campaign file or name in verification/campaigns (default: default)")
     s.add_argument("--out", metavar="DIR", help="report folder (default: reports/<campaign name>/)")

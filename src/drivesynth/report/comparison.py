@@ -15,7 +15,19 @@ __all__ = ["plot_comparison", "write_comparison"]
 
 
 def plot_comparison(hM, hm, path, ht=None, title=None):
-    """Engine speed, vehicle speed, vehicle acceleration and clutch state of H_M and H_m over each other."""
+    """Engine speed, vehicle speed, vehicle acceleration and clutch state of H_M and H_m over each other.
+
+    Parameters
+    ----------
+    hM, hm : SimulationResult or drivesynth.verify.evidence.Trace
+        The runs of H_M and H_m (``.t`` in s; ``engine_speed_rpm``, ``v_vehicle_kmh``, ``a_vehicle`` in
+        m/s^2, ``clutch``; H_M's ``omega_clutch`` in rad/s).
+    path : path
+        The PNG to write (90 dpi).
+    ht : SimulationResult or Trace, optional
+        H_m with H_M's friction table (a diagnostic, dotted).
+    title : str, optional
+    """
     plt = pyplot()
     fig, ax = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     runs = [(hM, "H_M", dict(color="C0", lw=1.4)), (hm, "H_m", dict(color="C3", lw=1.1, ls="--"))]
@@ -43,7 +55,22 @@ def plot_comparison(hM, hm, path, ht=None, title=None):
 
 
 def write_comparison(veh, out_dir, rm=None, scenarios=SCENARIOS) -> dict:
-    """compare() and write ``comparison.json`` and one ``<scenario>.png`` per scenario into ``out_dir`` (atomic)."""
+    """Run the comparison and write ``comparison.json`` and one ``<scenario>.png`` per scenario (atomic).
+
+    Parameters
+    ----------
+    veh : Vehicle
+    out_dir : path
+    rm : ReducedModel, optional
+        The reduced model (default: derived from ``veh``).
+    scenarios : sequence
+        The comparison scenarios (default :data:`drivesynth.verify.agreement.SCENARIOS`).
+
+    Returns
+    -------
+    dict
+        The comparison's figures and the ``files`` written.
+    """
     out_dir = Path(out_dir)
     cmp = compare(veh, rm, scenarios, keep_results=True)
     results = cmp.pop("_results")

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-
 __all__ = ["plot_result", "pyplot"]
 
 
 def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed), imported on first use."""
+    """matplotlib.pyplot on the Agg backend (no display needed), imported on first use.
+
+    Returns
+    -------
+    module
+        ``matplotlib.pyplot``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -21,7 +26,19 @@ def pyplot():
 def plot_result(res, path=None, title=None, others=()):
     """Six stacked panels: speeds, acceleration, torques, clutch, backlash/springs, gear/tire.
 
-    ``others``: further results (e.g. the reference path or H_m) drawn dashed on top.
+    Parameters
+    ----------
+    res : SimulationResult
+        The run (speeds drawn in rpm and km/h, acceleration in m/s^2, torques in N m).
+    path : path, optional
+        Write the figure there (PNG, 90 dpi) and close it.
+    title : str, optional
+    others : sequence of SimulationResult
+        Further results (e.g. the reference path or H_m) drawn dashed on top.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     plt = pyplot()
     fig, ax = plt.subplots(6, 1, figsize=(10, 13), sharex=True)

@@ -12,8 +12,9 @@ Compared, index by index:
 * the simulation status counts (fewer ``ok`` runs is a regression).
 
 Direction of an index: the sense of the requirement that names it (so a new
-requirement gives its index a direction automatically), otherwise the table
-:data:`DIRECTIONS`; an index with no direction (a frequency, a count of
+requirement gives its index a direction automatically), otherwise the
+index catalogue's (:data:`drivesynth.verify.catalogue.CATALOGUE`, as
+:data:`DIRECTIONS`); an index with no direction (a frequency, a count of
 events) is reported when it changes but never fails the check.
 
 Tolerance of a comparison: ``atol_index + rtol * |baseline|`` with ``rtol``
@@ -36,23 +37,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from drivesynth.base.errors import InputError
+from drivesynth.verify.catalogue import CATALOGUE
 
 #: Default relative tolerance.
 RTOL = 0.02
 
-#: +1: higher is better, -1: lower is better, 0: no direction.  Requirements override this table.
-DIRECTIONS = {
-    "sim_ok": +1, "energy_residual": -1, "chatter_samples": -1, "mode_repairs": -1, "n_sim_events": 0,
-    "u_saturation": -1, "vdv": -1, "rms_w": -1, "mtvv": -1, "crest_factor": -1, "peak_jerk": -1,
-    "n_events": 0, "response_delay": -1, "rise_time": -1, "event_peak_jerk": -1, "first_shuffle_pp": -1,
-    "first_shuffle_pp_rel": -1, "shuffle_frequency_hz": 0, "damping_ratio": +1, "settling_time": -1,
-    "overshoot": -1, "shuffle_band_energy": -1, "event_vdv": -1, "bl_contacts": 0, "bl_crossings": 0,
-    "bl_rebounds": -1, "bl_reversals": 0, "bl_max_crossings_per_reversal": -1, "bl_back_crossings": -1,
-    "bl_once_per_reversal": +1, "bl_max_impact_speed": -1, "bl_max_crossing_impact_speed": -1,
-    "bl_max_time_in_gap": 0, "bl_first_crossing_time": 0,
-    "manoeuvre_time": -1, "lockup": +1, "manoeuvre_peak_jerk": -1, "manoeuvre_impact_speed": -1,
-    "post_shift_pp": -1, "omega_e_min": +1, "omega_e_min_idle": +1, "clutch_energy": -1,
-}
+#: +1: higher is better, -1: lower is better, 0: no direction (the index catalogue's).  Requirements
+#: override this table.
+DIRECTIONS = {k: info.direction for k, info in CATALOGUE.items()}
 
 #: Absolute tolerance floors per index, in the index's unit (default :data:`ATOL_DEFAULT`).
 ATOL = {
@@ -72,7 +64,18 @@ def _sense_direction(sense: str) -> int:
 
 
 def directions(baseline: dict, current: dict) -> dict:
-    """Index -> direction: :data:`DIRECTIONS`, overridden by every requirement's sense."""
+    """Index -> direction: :data:`DIRECTIONS`, overridden by every requirement's sense.
+
+    Parameters
+    ----------
+    baseline, current : dict
+        The two summaries (their requirements: ``max`` gives -1, lower is better; ``min`` +1).
+
+    Returns
+    -------
+    dict
+        Index -> +1 (higher is better), -1 (lower is better) or 0 (no direction).
+    """
     d = dict(DIRECTIONS)
     for s in (baseline, current):
         for r in s.get("requirements", []):
@@ -83,6 +86,8 @@ def directions(baseline: dict, current: dict) -> dict:
 
 @dataclass
 class Change:
+    """One compared figure: what, where, both values (the index's unit), its direction, tolerance and status."""
+
     kind: str            # "requirement", "index", "status"
     name: str            # requirement id or index name
     where: str           # controller ("all" for every case) or "-"
@@ -95,12 +100,28 @@ class Change:
 
     @property
     def delta(self):
+        """current - baseline when both are numbers, else None."""
         if isinstance(self.baseline, (int, float)) and isinstance(self.current, (int, float)):
             return self.current - self.baseline
         return None
 
 
 def load_summary(path) -> dict:
+    """Read a ``summary.json`` of ``drivesynth verify``.
+
+    Parameters
+    ----------
+    path : path
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        When the file is missing, not JSON or not a verification summary (one line with the fix).
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: file not found; fix: give the summary.json written by drivesynth verify "
@@ -137,7 +158,21 @@ def _judge(b, c, direction: int, rtol: float, atol: float) -> tuple[str, float]:
 
 def compare_summaries(baseline: dict, current: dict, rtol: float | None = None, atol: float | None = None,
                       ) -> list[Change]:
-    """Every compared figure as a :class:`Change` (unchanged ones too)."""
+    """Every compared figure as a :class:`Change` (unchanged ones too).
+
+    Parameters
+    ----------
+    baseline, current : dict
+        The two summaries.
+    rtol : float, optional
+        Relative tolerance (default :data:`RTOL`).
+    atol : float, optional
+        Absolute tolerance for every index (default: the per-index floors of :data:`ATOL`, in the index's unit).
+
+    Returns
+    -------
+    list of Change
+    """
     rt = RTOL if rtol is None else rtol
     dirs = directions(baseline, current)
 
@@ -194,7 +229,24 @@ def compare_summaries(baseline: dict, current: dict, rtol: float | None = None, 
 
 
 def check_same_campaign(baseline: dict, current: dict, bpath, cpath) -> list[str]:
-    """InputError if the campaigns differ by name; notes (returned) if only their contents differ."""
+    """Check that two summaries are of the same campaign.
+
+    Parameters
+    ----------
+    baseline, current : dict
+    bpath, cpath : path
+        Their files (for the messages).
+
+    Returns
+    -------
+    list of str
+        Notes when only the contents differ (campaign file, vehicle spec, number of cases).
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        When the campaigns differ by name.
+    """
     nb, nc = baseline["campaign"]["name"], current["campaign"]["name"]
     if nb != nc:
         raise InputError(f"{cpath}: campaign '{nc}' but the baseline {bpath} is campaign '{nb}'; fix: compare "
@@ -220,7 +272,18 @@ def _f(v):
 
 
 def format_table(changes: list[Change], show_all: bool = False) -> str:
-    """Regressions, then improvements (``show_all``: every figure that changed, and the unchanged ones)."""
+    """The changes as a text table: regressions, then improvements.
+
+    Parameters
+    ----------
+    changes : list of Change
+    show_all : bool
+        List every figure, the unchanged ones too.
+
+    Returns
+    -------
+    str
+    """
     rows = [c for c in changes if show_all or c.status not in ("within tolerance",)]
     rows.sort(key=lambda c: STATUS_ORDER.index(c.status))
     if not rows:
@@ -242,7 +305,29 @@ def format_table(changes: list[Change], show_all: bool = False) -> str:
 
 def regress(baseline_path, current_path, rtol: float | None = None, atol: float | None = None,
             show_all: bool = False, out=print) -> int:
-    """Compare, print, and return the exit status (0 no regression, 1 a regression)."""
+    """Compare two summaries, print the table and the verdict.
+
+    Parameters
+    ----------
+    baseline_path, current_path : path
+        The two ``summary.json`` files.
+    rtol, atol : float, optional
+        As :func:`compare_summaries` takes them (>= 0).
+    show_all : bool
+        List unchanged figures too.
+    out : callable
+        Where the lines go (default ``print``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 no regression, 1 a regression.
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        For a bad tolerance or a file that is not a summary.
+    """
     for name, v in (("--rtol", rtol), ("--atol", atol)):
         if v is not None and (not math.isfinite(v) or v < 0):
             raise InputError(f"{name} {v}: must be a finite number >= 0; fix: e.g. {name} 0.02")

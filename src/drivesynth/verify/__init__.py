@@ -10,7 +10,11 @@
 * :mod:`~drivesynth.verify.verdicts`: requirement verdicts and statistics;
 * :mod:`~drivesynth.verify.run`: a whole verification to indices.csv and
   summary.json;
-* :mod:`~drivesynth.verify.cli`: the ``verify`` and ``indices`` verbs.
+* :mod:`~drivesynth.verify.catalogue`: every index with its unit, meaning and direction;
+* :mod:`~drivesynth.verify.evidence`: what a report shows of a case (its replayed trace, crossings,
+  energy balance) and the H_m-vs-H_M agreement, as data;
+* :mod:`~drivesynth.verify.agreement`: H_m against H_M (Sec. 4.6);
+* :mod:`~drivesynth.verify.traces`: indices of a trace read from a file.
 
 Nothing heavy is imported here; the names below load on first use.
 """

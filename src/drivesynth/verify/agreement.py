@@ -125,7 +125,8 @@ def targets(cmp: dict) -> dict:
     f_m = [r["H_m"]["f_d_hz"] for r in sh]
     lo, hi = TARGETS["shuffle_band_hz"]
     t = {"shuffle_within_5pct": {"worst_rel_error": max(errs, key=abs) if errs else None,
-                                 "per_gear": errs, "met": bool(errs) and all(abs(e) <= TARGETS["shuffle_rel"] for e in errs)},
+                                 "per_gear": errs,
+                                 "met": bool(errs) and all(abs(e) <= TARGETS["shuffle_rel"] for e in errs)},
          "shuffle_in_1_10_hz_rising": {"f_d_hz": f_m, "met": all(lo <= f <= hi for f in f_m)
                                        and all(b > a for a, b in zip(f_m, f_m[1:]))}}
     ss = {n: s["steady_state"]["v_rel_error"] for n, s in cmp["scenarios"].items()}
@@ -133,5 +134,6 @@ def targets(cmp: dict) -> dict:
                                        "met": all(abs(v) <= TARGETS["steady_state_rel"] for v in ss.values())}
     if "launch_1st" in cmp["scenarios"]:
         e = cmp["scenarios"]["launch_1st"]["slip_time_rel_error"]
-        t["launch_slip_time_within_10pct"] = {"rel_error": e, "met": e is not None and abs(e) <= TARGETS["slip_time_rel"]}
+        t["launch_slip_time_within_10pct"] = {"rel_error": e,
+                                              "met": e is not None and abs(e) <= TARGETS["slip_time_rel"]}
     return t

@@ -73,6 +73,8 @@ BACKLASH_KEYS = (
 
 @dataclass
 class Crossing:
+    """A traversal of the backlash gap from one flank to the other (times in s, speed in rad/s at the wheel)."""
+
     t_leave: float          # s, departure from the coupled side
     t_contact: float        # s, contact on the other side
     direction: int          # +1 Down -> Up, -1 Up -> Down
@@ -84,6 +86,8 @@ class Crossing:
 
 @dataclass
 class Rebound:
+    """A departure from a flank that comes back to the same flank (``side`` 0 Down, 2 Up)."""
+
     t_leave: float
     t_contact: float
     side: int               # 0 Down, 2 Up
@@ -93,6 +97,8 @@ class Rebound:
 
 @dataclass
 class Closure:
+    """A contact made from a start in the gap (e.g. a launch from rest), with no departure."""
+
     t_contact: float
     side: int
     impact_speed: float
@@ -100,6 +106,8 @@ class Closure:
 
 @dataclass
 class Reversal:
+    """A reversal of the quasi-static semi-axle torque and the crossings of its window."""
+
     time: float             # s, the quasi-static torque leaves the band on the new side
     direction: int          # +1 towards drive (Up), -1 towards coast (Down)
     crossings: int = 0      # crossings in its direction within its window
@@ -109,6 +117,8 @@ class Reversal:
 
 @dataclass
 class BacklashReport:
+    """The backlash episodes of a run, its torque reversals and the once-per-reversal property."""
+
     crossings: list[Crossing] = field(default_factory=list)
     rebounds: list[Rebound] = field(default_factory=list)
     closures: list[Closure] = field(default_factory=list)
@@ -144,6 +154,7 @@ class BacklashReport:
         }
 
     def as_dict(self) -> dict:
+        """The report as plain JSON-able data (``holds``, the counts, every episode and reversal)."""
         return {
             "holds": self.holds,
             "initial_direction": self.initial_direction,
@@ -164,9 +175,17 @@ class BacklashReport:
 def backlash_episodes(events, initial_side: int):
     """Crossings, rebounds and closures from an event log.
 
-    ``events``: rows ``(t, fsm, from, to, value)`` (``SimulationResult.events``)
-    of which only the backlash FSM's are used, or already the backlash rows.
-    ``initial_side``: the backlash state at t = 0.
+    Parameters
+    ----------
+    events : array_like, shape (n, 5)
+        Rows ``(t, fsm, from, to, value)`` (``SimulationResult.events``: time in s, the impact speed in
+        rad/s as the value of an entry into a coupled state); only the backlash FSM's rows are used.
+    initial_side : int
+        The backlash state at t = 0 (0 Coupled-Down, 1 Free, 2 Coupled-Up).
+
+    Returns
+    -------
+    (list of Crossing, list of Rebound, list of Closure)
     """
     ev = np.asarray(events, dtype=float).reshape(-1, 5)
     ev = ev[ev[:, 1] == L.M_BACKLASH]
@@ -205,12 +224,23 @@ def _sat(v, eps):
 
 
 def quasi_static_torque(P, x, modes, u, t_demand, t_fric, t_clutch):
-    """T_qs (N m at the semi-axle) at every output sample; see the module docstring.
+    """T_qs at every output sample; see the module docstring.
 
-    ``P``: the flat parameter vector (``build_params``); ``x``, ``modes``, ``u``:
-    the recorded state, modes and applied inputs; ``t_demand``: the driver's
-    T_e demand at the same samples; ``t_fric``, ``t_clutch``: the recorded
-    friction and clutch torques.
+    Parameters
+    ----------
+    P : ndarray
+        The flat parameter vector of the simulated vehicle (``build_params``).
+    x, modes, u : ndarray
+        The recorded state, modes and applied inputs (one row per output sample).
+    t_demand : ndarray
+        The driver's T_e demand at the same samples (N m).
+    t_fric, t_clutch : ndarray
+        The recorded engine friction and clutch torques (N m).
+
+    Returns
+    -------
+    ndarray
+        T_qs in N m at the semi-axle.
     """
     gear = modes[:, L.M_GEAR].astype(np.int64)
     r = P[int(P[L.RATIO_OFF]) + gear + 1]
@@ -230,11 +260,25 @@ def quasi_static_torque(P, x, modes, u, t_demand, t_fric, t_clutch):
 
 
 def torque_reversals(t, torque, band: float = REVERSAL_BAND):
-    """(initial direction, [(time, direction), ...]) of the sign of ``torque`` with hysteresis ``band``.
+    """The reversals of the sign of ``torque`` with hysteresis ``band``.
 
     The direction is +1 above ``band``, -1 below ``-band``; it changes only when
     the torque passes the band on the other side.  A run that starts inside
     the band has initial direction 0, and its first exit is a reversal.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times (s).
+    torque : ndarray
+        The torque at those times (N m).
+    band : float
+        The hysteresis half-width (N m).
+
+    Returns
+    -------
+    (int, list of (float, int))
+        The initial direction and every reversal as (time in s, new direction).
     """
     t = np.asarray(t, float)
     T = np.asarray(torque, float)
@@ -255,7 +299,22 @@ def torque_reversals(t, torque, band: float = REVERSAL_BAND):
 
 
 def analyse(crossings, rebounds, closures, initial_direction: int, reversals) -> BacklashReport:
-    """Assign crossings to reversal windows and check the property."""
+    """Assign crossings to reversal windows and check the property.
+
+    Parameters
+    ----------
+    crossings, rebounds, closures : sequence
+        The episodes of :func:`backlash_episodes`.
+    initial_direction : int
+        The torque's direction at the start (+1, -1, 0 inside the band).
+    reversals : sequence of (float, int)
+        The reversals of :func:`torque_reversals` (time in s, direction).
+
+    Returns
+    -------
+    BacklashReport
+        Each crossing with its window (``reversal``) and whether it went against the torque.
+    """
     revs = [Reversal(time=float(tr), direction=int(d)) for tr, d in reversals]
     rep = BacklashReport(crossings=list(crossings), rebounds=list(rebounds), closures=list(closures),
                          reversals=revs, initial_direction=int(initial_direction))
@@ -283,7 +342,20 @@ def analyse(crossings, rebounds, closures, initial_direction: int, reversals) ->
 
 
 def demand_at_outputs(scenario, t_out) -> np.ndarray:
-    """The driver's T_e demand (the scenario's T_e, held over each input sample) at the output times."""
+    """The driver's T_e demand at the output times.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its T_e, held over each input sample of ``scenario.dt``).
+    t_out : array_like
+        Output times (s).
+
+    Returns
+    -------
+    ndarray
+        The demand in N m.
+    """
     s = scenario.sample_inputs()["T_e"]
     k = np.floor(np.asarray(t_out) / scenario.dt + 1e-9).astype(np.int64)
     return s[np.clip(k, 0, s.size - 1)]
@@ -292,8 +364,20 @@ def demand_at_outputs(scenario, t_out) -> np.ndarray:
 def backlash_report(res, P, scenario, band: float = REVERSAL_BAND) -> BacklashReport:
     """The :class:`BacklashReport` of a :class:`~drivesynth.sim.result.SimulationResult`.
 
-    ``P``: the parameter vector of the simulated vehicle (``build_params``);
-    ``scenario``: the scenario that gives the driver's demand.
+    Parameters
+    ----------
+    res : SimulationResult
+        A run of H_M.
+    P : ndarray
+        The parameter vector of the simulated vehicle (``build_params``).
+    scenario : Scenario
+        The scenario that gives the driver's demand.
+    band : float
+        The hysteresis of the torque reversals (N m at the semi-axle).
+
+    Returns
+    -------
+    BacklashReport
     """
     crossings, rebounds, closures = backlash_episodes(res.events, int(res.modes[0, L.M_BACKLASH]))
     t_dem = demand_at_outputs(scenario, res.t)

@@ -33,10 +33,23 @@ from typing import Any
 import numpy as np
 
 from drivesynth.base.errors import InputError, SpecError
-from drivesynth.spec.campaign import INPUT_PARAMETERS, Campaign, Factor, GainFile, nominal_value, scale_value
-from drivesynth.spec.scenario import Scenario, InputTable
-from drivesynth.verify.backlash import BACKLASH_KEYS
-from drivesynth.verify.manoeuvre import MANOEUVRE_INDEX_KEYS
+from drivesynth.models.detailed.params import build_params
+from drivesynth.sim.controllers import LinearController, speed_difference_damper
+from drivesynth.sim.simulate import simulate
+from drivesynth.spec.campaign import (
+    INPUT_PARAMETERS,
+    Campaign,
+    Factor,
+    GainFile,
+    campaign_path,
+    load_campaign,
+    nominal_value,
+    scale_value,
+)
+from drivesynth.spec.scenario import InputTable, Scenario
+from drivesynth.verify.backlash import BACKLASH_KEYS, backlash_report
+from drivesynth.verify.indices import trace_indices
+from drivesynth.verify.manoeuvre import MANOEUVRE_INDEX_KEYS, manoeuvre_indices
 
 #: Event detection from the scenario's inputs (when a scenario gives no events):
 #: a T_e table segment changing by at least this much (N m) ...
@@ -98,6 +111,7 @@ class Case:
     events: tuple = ()
 
     def to_json(self) -> dict:
+        """The case as plain JSON-able data (``class`` for the scenario class)."""
         return {"index": self.index, "case_id": self.case_id, "sweep": self.sweep, "sample": self.sample,
                 "controller": self.controller, "scenario": self.scenario, "class": self.scenario_class,
                 "gear": self.gear, "speed_kmh": self.speed_kmh, "params": dict(self.params), "seed": self.seed,
@@ -116,6 +130,16 @@ class Context:
 
     @classmethod
     def of(cls, campaign: Campaign) -> Context:
+        """The context of a resolved campaign (gain files loaded, controller specs as dicts).
+
+        Parameters
+        ----------
+        campaign : Campaign
+
+        Returns
+        -------
+        Context
+        """
         ctrls = {}
         for name, c in campaign.controllers.items():
             if isinstance(c, GainFile):
@@ -133,19 +157,58 @@ def _spawn_key(name: str) -> int:
 
 
 def sample_seed(campaign_seed: int, sweep_name: str, sample: int) -> int:
-    """The 63-bit seed of plant sample ``sample`` of sweep ``sweep_name``."""
+    """The 63-bit seed of one plant sample (see the module docstring).
+
+    Parameters
+    ----------
+    campaign_seed : int
+        The campaign's master seed.
+    sweep_name : str
+        The sweep (its crc32 is the first spawn key).
+    sample : int
+        The plant sample's index in the sweep.
+
+    Returns
+    -------
+    int
+    """
     ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(_spawn_key(sweep_name), int(sample)))
     return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
 def streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """(parameter stream, noise stream) of a case seed."""
+    """The two random streams of a case seed.
+
+    Parameters
+    ----------
+    seed : int
+        A case seed (:func:`sample_seed`).
+
+    Returns
+    -------
+    (numpy.random.Generator, numpy.random.Generator)
+        The parameter stream and the sensor-noise stream.
+    """
     return (np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0,))),
             np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(1,))))
 
 
 def demand_events(scen: Scenario) -> tuple[float, ...]:
-    """Pedal-step (and brake) event times from the scenario's T_e / T_brake tables."""
+    """Pedal-step (and brake) event times from the scenario's T_e / T_brake tables.
+
+    A T_e change of at least :data:`EVENT_MIN_TE_STEP` N m (T_brake: :data:`EVENT_MIN_BRAKE_STEP`) within
+    :data:`EVENT_MAX_RAMP` s is an event; events closer than :data:`EVENT_MERGE` s to an earlier one are
+    merged into it, and those in the last :data:`EVENT_TAIL` s dropped.
+
+    Parameters
+    ----------
+    scen : Scenario
+
+    Returns
+    -------
+    tuple of float
+        Event times (s), sorted.
+    """
     ev: list[float] = []
     for name, min_step in (("T_e", EVENT_MIN_TE_STEP), ("T_brake", EVENT_MIN_BRAKE_STEP)):
         sig = getattr(scen.inputs, name)
@@ -169,7 +232,25 @@ def demand_events(scen: Scenario) -> tuple[float, ...]:
 
 def modified_scenario(scen: Scenario, gear: int | None, speed: float | None, params: dict,
                       label: str = "<case>") -> Scenario:
-    """The scenario with a case's gear, initial speed and input parameters applied."""
+    """The scenario with a case's gear, initial speed and input parameters applied.
+
+    Parameters
+    ----------
+    scen : Scenario
+    gear : int or None
+        The gear (None: the scenario's own).
+    speed : float or None
+        The initial speed (km/h; None: the scenario's own).
+    params : dict
+        The case's parameters; those of the inputs (``inputs.*``) are applied here.
+    label : str
+        Where the modified scenario comes from (for error messages).
+
+    Returns
+    -------
+    Scenario
+        ``scen`` itself when nothing changes.
+    """
     inputs = {k: v for k, v in params.items() if k in INPUT_PARAMETERS}
     if gear is None and speed is None and not inputs:
         return scen
@@ -189,6 +270,19 @@ def expand(campaign: Campaign) -> list[Case]:
 
     Every drawn vehicle is validated here, so that a draw outside a
     parameter's valid range is a SpecError before anything runs.
+
+    Parameters
+    ----------
+    campaign : Campaign
+
+    Returns
+    -------
+    list of Case
+
+    Raises
+    ------
+    drivesynth.base.errors.SpecError
+        When a draw lies outside a parameter's valid range.
     """
     cases: list[Case] = []
     veh = campaign.vehicle
@@ -249,9 +343,29 @@ def _check_params(veh, params: dict, file: str, where: str) -> None:
 
 
 def build_controller(spec: dict, veh, gear: int, dt: float):
-    """The simulator controller of a campaign controller spec (None for open loop)."""
-    from drivesynth.sim.controllers import LinearController, speed_difference_damper
+    """The simulator controller of a campaign controller spec.
 
+    Parameters
+    ----------
+    spec : dict
+        A controller spec of :class:`Context` (``kind`` open_loop, damper or gain_file).
+    veh : Vehicle
+        The case's vehicle.
+    gear : int
+        The initial gear.
+    dt : float
+        The scenario's sample time (s).
+
+    Returns
+    -------
+    controller or None
+        None for the open loop.
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        For an unknown kind, or a gain file whose design needs a package this installation lacks.
+    """
     kind = spec["kind"]
     if kind == "open_loop":
         return None
@@ -304,13 +418,56 @@ def _nanmin(vals):
 
 
 def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
-    """Simulate one case on H_M and compute its row (deterministic in ``case`` and ``ctx``)."""
-    from drivesynth.models.detailed.params import build_params
-    from drivesynth.sim.simulate import simulate
-    from drivesynth.verify.backlash import backlash_report
-    from drivesynth.verify.indices import trace_indices
-    from drivesynth.verify.manoeuvre import manoeuvre_indices
+    """Simulate one case on H_M and compute its row (deterministic in ``case`` and ``ctx``).
 
+    Parameters
+    ----------
+    case : Case
+        The case (scenario, operating point, drawn parameters, seed, sensors, events).
+    ctx : Context
+        The campaign's resolved vehicle, scenarios and controllers.
+    keep : bool
+        Keep the simulation result, the backlash report, the trace indices, the vehicle and the scenario
+        in the returned :class:`CaseRun` (for replay and inspection); otherwise only the row.
+
+    Returns
+    -------
+    CaseRun
+        ``row``: the case's identity (:func:`case_meta`), the simulation's checks (:data:`SIM_KEYS`), the
+        trace indices (:data:`TRACE_KEYS`), the events' worst (:data:`EVENT_AGG_KEYS`), the backlash and
+        manoeuvre columns and the per-event ``e<k>.<key>`` columns (units: see
+        :mod:`drivesynth.verify.catalogue`).
+    """
+    # imported here: the compiled simulator (numba) and scipy load with the first case run, not with the
+    # expansion of a campaign (the report and --case start without them)
+    scen, veh, ctrl = _case_plant(case, ctx)
+    sens = case.sensors
+    noise = _sensor_noise(case, scen.n_samples)
+    P = build_params(veh)
+    res = simulate(veh, scen, controller=ctrl, y_noise=noise,
+                   y_quant=(sens.get("quant_omega_e", 0.0), sens.get("quant_omega_vehicle", 0.0)),
+                   delay=int(sens.get("delay", 0)), P=P)
+    ti = trace_indices(res.t, res["a_vehicle"], events=list(case.events))
+    bl = backlash_report(res, P, scen)
+    row = case_meta(case, ctx)
+    row.update(_simulation_checks(res, _saturation(ctrl, res, scen, sens, noise)))
+    for k in TRACE_KEYS:
+        row[k] = float(ti[k])
+    evs = ti["events"]
+    row.update(_event_worst(evs))
+    row.update(bl.figures())
+    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario), idle=veh.engine.idle_speed))
+    for i, e in enumerate(evs, start=1):
+        for k in PER_EVENT_KEYS:
+            row[f"e{i}.{k}"] = float(e[k])
+    if keep:
+        return CaseRun(row, res, bl, ti, veh, scen)
+    return CaseRun(row)
+
+
+def _case_plant(case: Case, ctx: Context):
+    """The case's scenario (gear, speed and input parameters applied), vehicle (drawn parameters applied)
+    and simulator controller (None for open loop)."""
     base = ctx.scenarios[case.scenario]
     scen = modified_scenario(base, case.gear, case.speed_kmh, case.params,
                              label=f"{ctx.campaign_source}: case {case.case_id}")
@@ -319,41 +476,47 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     if vp:
         veh = veh.model_copy_with(vp, label=f"{ctx.campaign_source}: case {case.case_id}", key_prefix="")
     ctrl = build_controller(ctx.controllers[case.controller], veh, scen.initial.gear, scen.dt)
+    return scen, veh, ctrl
+
+
+def _sensor_noise(case: Case, n: int) -> np.ndarray | None:
+    """The (n, 2) noise (rad/s) on the measured engine and wheel speeds (omega_e, omega_vehicle), drawn
+    from the case seed's noise stream; None when the sensors are noise-free."""
     sens = case.sensors
-    n = scen.n_samples
-    noise = None
     if sens.get("noise_omega_e", 0.0) > 0 or sens.get("noise_omega_vehicle", 0.0) > 0:
         _, nrng = streams(case.seed)
         z = nrng.standard_normal((n, 2))
-        noise = z * np.array([sens["noise_omega_e"], sens["noise_omega_vehicle"]])
-    P = build_params(veh)
-    res = simulate(veh, scen, controller=ctrl, y_noise=noise,
-                   y_quant=(sens.get("quant_omega_e", 0.0), sens.get("quant_omega_vehicle", 0.0)),
-                   delay=int(sens.get("delay", 0)), P=P)
-    ti = trace_indices(res.t, res["a_vehicle"], events=list(case.events))
-    bl = backlash_report(res, P, scen)
-    row = case_meta(case, ctx)
-    if ctrl is not None and res.u_command is not None and res.u_command.size:
-        uc = res.u_command
-        lo, hi = float(getattr(ctrl, "u_min", -np.inf)), float(getattr(ctrl, "u_max", np.inf))
-        if getattr(ctrl, "u_max_w", np.zeros(0)).size:
-            # the upper limit follows the measured engine speed (the full-load curve): as the loop saw it
-            we = np.interp(np.arange(uc.size) * scen.dt, res.t, res["omega_e"])
-            if noise is not None:
-                we = we + noise[:uc.size, 0]
-            q = float(sens.get("quant_omega_e", 0.0))
-            if q > 0:
-                we = np.round(we / q) * q
-            hi = ctrl.upper_limit(we)
-        # pinned at a limit that the driver's own demand does not touch (a closed throttle demanded
-        # by the driver, T_e = u_min, is the driver's choice, not the law running out of authority)
-        dem = np.asarray(scen.sample_inputs(uc.size)["T_e"], float)
-        inside = (dem > lo + SAT_MARGIN) & (dem < hi - SAT_MARGIN)
-        pinned = (uc <= lo + 1e-9) | (uc >= hi - 1e-6)
-        sat = float(np.mean(pinned & inside))
-    else:
-        sat = 0.0
-    row.update({
+        return z * np.array([sens["noise_omega_e"], sens["noise_omega_vehicle"]])
+    return None
+
+
+def _saturation(ctrl, res, scen, sens: dict, noise) -> float:
+    """The fraction of controller samples pinned at a torque limit while the driver's demand is at least
+    SAT_MARGIN inside the limits (0 in open loop)."""
+    if ctrl is None or res.u_command is None or not res.u_command.size:
+        return 0.0
+    uc = res.u_command
+    lo, hi = float(getattr(ctrl, "u_min", -np.inf)), float(getattr(ctrl, "u_max", np.inf))
+    if getattr(ctrl, "u_max_w", np.zeros(0)).size:
+        # the upper limit follows the measured engine speed (the full-load curve): as the loop saw it
+        we = np.interp(np.arange(uc.size) * scen.dt, res.t, res["omega_e"])
+        if noise is not None:
+            we = we + noise[:uc.size, 0]
+        q = float(sens.get("quant_omega_e", 0.0))
+        if q > 0:
+            we = np.round(we / q) * q
+        hi = ctrl.upper_limit(we)
+    # pinned at a limit that the driver's own demand does not touch (a closed throttle demanded
+    # by the driver, T_e = u_min, is the driver's choice, not the law running out of authority)
+    dem = np.asarray(scen.sample_inputs(uc.size)["T_e"], float)
+    inside = (dem > lo + SAT_MARGIN) & (dem < hi - SAT_MARGIN)
+    pinned = (uc <= lo + 1e-9) | (uc >= hi - 1e-6)
+    return float(np.mean(pinned & inside))
+
+
+def _simulation_checks(res, sat: float) -> dict:
+    """The :data:`SIM_KEYS` columns: the simulator's status and counters, the energy residual, ``sat``."""
+    return {
         "status": res.counters["status"],
         "sim_ok": 1.0 if res.counters["status"] == "ok" else 0.0,
         "energy_residual": float(res.energy.relative),
@@ -361,14 +524,17 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
         "mode_repairs": float(res.counters["mode_repairs"]),
         "n_sim_events": float(res.counters["events"]),
         "u_saturation": sat,
-    })
-    for k in TRACE_KEYS:
-        row[k] = float(ti[k])
-    evs = ti["events"]
+    }
+
+
+def _event_worst(evs: list[dict]) -> dict:
+    """The :data:`EVENT_AGG_KEYS` columns: the worst over the events (each event also gets its
+    ``first_shuffle_pp_rel``, the first peak-to-peak over |delta|)."""
     for e in evs:
         d = e.get("delta", math.nan)
         pp = e.get("first_shuffle_pp", math.nan)
         e["first_shuffle_pp_rel"] = pp / abs(d) if (math.isfinite(d) and abs(d) > 0) else math.nan
+    row: dict[str, Any] = {}
     row["n_events"] = float(len(evs))
     row["response_delay"] = _nanmax(e["response_delay"] for e in evs)
     row["rise_time"] = _nanmax(e["rise_time"] for e in evs)
@@ -385,17 +551,22 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     row["overshoot"] = _nanmax(e["overshoot"] for e in evs)
     row["shuffle_band_energy"] = _nanmax(e["shuffle_band_energy"] for e in evs)
     row["event_vdv"] = _nanmax(e["vdv"] for e in evs)
-    row.update(bl.figures())
-    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario), idle=veh.engine.idle_speed))
-    for i, e in enumerate(evs, start=1):
-        for k in PER_EVENT_KEYS:
-            row[f"e{i}.{k}"] = float(e[k])
-    if keep:
-        return CaseRun(row, res, bl, ti, veh, scen)
-    return CaseRun(row)
+    return row
 
 
 def case_meta(case: Case, ctx: Context) -> dict:
+    """A case's identity columns (:data:`META_KEYS`) and its ``param.<key>`` columns.
+
+    Parameters
+    ----------
+    case : Case
+    ctx : Context
+
+    Returns
+    -------
+    dict
+        Gear and speed (km/h) are the scenario's own where the case leaves them.
+    """
     sens = case.sensors
     row: dict[str, Any] = {
         "case": case.index, "case_id": case.case_id, "sweep": case.sweep, "sample": case.sample,
@@ -422,7 +593,22 @@ def case_meta(case: Case, ctx: Context) -> dict:
 
 
 def find_case(cases: list[Case], ident: str | int) -> Case:
-    """A case by its id (``"tips.0003.damper"``) or its integer index."""
+    """A case by its id (``"tips.0003.damper"``) or its integer index.
+
+    Parameters
+    ----------
+    cases : list of Case
+    ident : str or int
+
+    Returns
+    -------
+    Case
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        When there is no such case (naming some ids that exist).
+    """
     s = str(ident)
     for c in cases:
         if c.case_id == s:
@@ -437,8 +623,16 @@ def find_case(cases: list[Case], ident: str | int) -> Case:
 def case_from_row(row: dict, ctx: Context) -> Case:
     """Rebuild a case from a stored row (its seed and parameters), without re-expanding the campaign.
 
-    ``row``: a dict as in ``indices.csv`` (values may be strings, as read by
-    ``csv.DictReader``).
+    Parameters
+    ----------
+    row : dict
+        A row as in ``indices.csv`` (values may be strings, as read by ``csv.DictReader``).
+    ctx : Context
+        The campaign's context.
+
+    Returns
+    -------
+    Case
     """
     def num(v):
         return None if v in (None, "", "None") else float(v)
@@ -468,9 +662,21 @@ def case_from_row(row: dict, ctx: Context) -> Case:
 
 
 def replay_case(campaign: Campaign | str, ident: str | int, keep: bool = True) -> CaseRun:
-    """Run one case of a campaign alone: ``replay_case("verification/campaigns/ci.toml", "tips.0003.damper")``."""
-    from drivesynth.spec.campaign import campaign_path, load_campaign
+    """Run one case of a campaign alone: ``replay_case("verification/campaigns/ci.toml", "tips.0003.damper")``.
 
+    Parameters
+    ----------
+    campaign : Campaign or str
+        A campaign, a path or a name in verification/campaigns/.
+    ident : str or int
+        The case id or index.
+    keep : bool
+        Keep the simulation result and the backlash report (see :func:`run_case`).
+
+    Returns
+    -------
+    CaseRun
+    """
     if not isinstance(campaign, Campaign):
         campaign = load_campaign(campaign_path(campaign))
     case = find_case(expand(campaign), ident)
@@ -481,12 +687,20 @@ __all__ = [
     "Case",
     "CaseRun",
     "Context",
+    "EVENT_AGG_KEYS",
     "INDEX_KEYS",
     "META_KEYS",
+    "PARAM_PREFIX",
+    "PER_EVENT_KEYS",
+    "SIM_KEYS",
+    "TRACE_KEYS",
+    "build_controller",
     "case_from_row",
+    "case_meta",
     "demand_events",
     "expand",
     "find_case",
+    "modified_scenario",
     "replay_case",
     "run_case",
     "sample_seed",

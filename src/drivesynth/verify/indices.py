@@ -2,8 +2,8 @@
 
 Pure numpy / scipy functions on a uniformly sampled trace ``(t, a)``; no
 simulator dependency.  Definitions follow the anti-jerk literature and
-ISO 2631-1 (see /work/shared/reference/driveability-indices.md and
-docs/indices.md, which states every choice made here).
+ISO 2631-1 (see the reference note "Reference for driveability indices"
+and docs/indices.md, which states every choice made here).
 
 Conventions
 -----------
@@ -32,6 +32,7 @@ from scipy import signal as _sig
 
 from drivesynth.base.signal import lowpass_zero_phase
 from drivesynth.verify import iso2631
+from drivesynth.verify.catalogue import EVENT_RENAMED
 
 __all__ = [
     "EVENT_KEYS",
@@ -65,7 +66,7 @@ EVENT_KEYS = (
 TRACE_KEYS = ("vdv", "rms_w", "mtvv", "crest_factor", "peak_jerk")
 
 # Event keys that clash with whole-trace keys are merged under these names.
-_RENAMED = {"vdv": "event_vdv", "peak_jerk": "event_peak_jerk"}
+_RENAMED = EVENT_RENAMED
 
 PRE_WINDOW = 0.2  # s, a0 estimation window before t0
 SS_WINDOW = 0.5  # s, a_ss estimation window at the end of the event window
@@ -203,6 +204,134 @@ def _merge_shallow(x: np.ndarray, k: np.ndarray, prom: float) -> np.ndarray:
     return np.asarray(keep, dtype=k.dtype)
 
 
+def _levels(t: np.ndarray, a: np.ndarray, t0: float, i0: int, i1: int) -> tuple[float, float, int]:
+    """The levels of an event on the raw ``a`` over its window ``[i0, i1)``: (a0, a_ss, iss).
+
+    ``a0`` (m/s^2): the mean over ``[t0 - PRE_WINDOW, t0)`` (the sample at ``t0`` when nothing precedes
+    it); ``a_ss`` (m/s^2): the mean over the last ``SS_WINDOW`` of the window (its second half when the
+    window is shorter than ``2 SS_WINDOW``), which starts at sample ``iss``.
+    """
+    tw = t[i0:i1]
+    ipre = int(np.searchsorted(t, t0 - PRE_WINDOW, side="left"))
+    a0 = float(np.mean(a[ipre:i0])) if i0 > ipre else float(a[i0])
+    ss_len = min(SS_WINDOW, 0.5 * (tw[-1] - tw[0]))
+    iss = i0 + int(np.searchsorted(tw, tw[-1] - ss_len, side="left"))
+    iss = min(iss, i1 - 1)
+    a_ss = float(np.mean(a[iss:i1]))
+    return a0, a_ss, iss
+
+
+def _delay_and_rise(t: np.ndarray, a_f: np.ndarray, t0: float, i0: int, i1: int, a0: float, delta: float,
+                    out: dict) -> tuple[int, int]:
+    """``response_delay`` and ``rise_time`` (s) into ``out``, from the 10 % and 90 % crossings of the
+    normalised low-passed response ``(a_f - a0) / delta``.
+
+    The sample before ``t0`` is taken along so that a crossing between samples is interpolated.  Returns
+    (k90, j0): the index of the first sample at or past 90 % (-1: never) counted from ``i0 - j0``, and
+    ``j0`` (1 when a sample precedes the window, else 0).
+    """
+    j0 = 1 if i0 > 0 else 0
+    tt = t[i0 - j0 : i1]
+    y = (a_f[i0 - j0 : i1] - a0) / delta
+    t10, _ = _crossing(tt, y, 0.1, k_from=j0)
+    t90, k90 = _crossing(tt, y, 0.9, k_from=j0)
+    if math.isfinite(t10):
+        t10 = max(t10, t0)
+        out["response_delay"] = t10 - t0
+    if math.isfinite(t90):
+        t90 = max(t90, t0)
+        if math.isfinite(t10):
+            out["rise_time"] = t90 - t10
+    return k90, j0
+
+
+def _settling_time(x: np.ndarray, tw: np.ndarray, mag: float, t0: float) -> float:
+    """Time after ``t0`` (s) of the last exit of ``|x|`` from ``SETTLING_BAND |delta|`` (interpolated);
+    0 when never outside, NaN when still outside at the window's end."""
+    e = np.abs(x)
+    bnd = SETTLING_BAND * mag
+    outside = e > bnd
+    if not outside.any():
+        return 0.0
+    k = int(outside.size - 1 - np.argmax(outside[::-1]))
+    if k < outside.size - 1:
+        ts = tw[k] + (e[k] - bnd) / (e[k] - e[k + 1]) * (tw[k + 1] - tw[k])
+        return float(ts - t0)
+    return math.nan
+
+
+def _noise_floor(tw: np.ndarray, a_f: np.ndarray, iss: int, i1: int, xs: np.ndarray, mag: float) -> float:
+    """The standard deviation (m/s^2) of the tail's noise that shuffle peaks must clear, or 0.
+
+    Peaks of noise are not a shuffle: in event windows of NOISE_TAIL_MIN_WINDOW or more the threshold is
+    also NOISE_SIGMAS x the standard deviation of the detrended low-passed acceleration over the
+    steady-state window at the end, where the event no longer moves it (sensor noise passed by a closed
+    loop, road).  A noise-free trace has ~0 there and keeps peak_threshold |delta|; a residual shuffle in
+    the tail only raises the floor above its own last peaks, which leaves the decrement of an exponential
+    decay unchanged.  Shorter windows (braking's 0.5-1.7 s) end inside the shuffle: no floor.  The
+    window before t0 is no noise reference either: it holds the previous event's tail, and a closed
+    loop pinned at a torque limit there passes less noise than at the new operating point.
+    A tail is taken for noise when it is small against the step (1 sigma at most NOISE_MAX_FRACTION |delta|:
+    a sine that small stays under the 5 % threshold anyway) or against the response's largest swing (its
+    floor under NOISE_MAX_SWING of it); otherwise it is a swing that matters (an undamped or growing
+    shuffle: 5 sigma of a sine is 3.5 times its amplitude) and there is no floor.
+    """
+    noise = 0.0
+    if tw[-1] - tw[0] >= NOISE_TAIL_MIN_WINDOW and i1 - iss >= 10 and xs.size:
+        noise = float(np.std(_sig.detrend(a_f[iss:i1])))
+        swing = float(np.max(np.abs(xs)))
+        if not (noise <= NOISE_MAX_FRACTION * mag or NOISE_SIGMAS * noise <= NOISE_MAX_SWING * swing):
+            noise = 0.0
+    return noise
+
+
+def _shuffle_extrema(xs: np.ndarray, prom: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the maxima and minima of ``xs`` that stand out by at least ``prom`` (m/s^2)."""
+    # quantise to prom/1000 so that rounding-level wiggles on flat stretches
+    # are not local extrema (keeps find_peaks' prominence search cheap)
+    xq = np.round(xs * (1000.0 / prom)) if prom > 0 else xs
+    pq = 1000.0 if prom > 0 else 0.0
+    kmax, _ = _sig.find_peaks(xq, prominence=pq)
+    kmin, _ = _sig.find_peaks(-xq, prominence=pq)
+    # the quantisation can give two maxima of a flat top the same height, and then each one's prominence
+    # reaches past the other; judged on x itself, the ripple between them is what it is
+    return _merge_shallow(xs, kmax, prom), _merge_shallow(-xs, kmin, prom)
+
+
+def _first_shuffle_pp(xs: np.ndarray, kmax: np.ndarray, kmin: np.ndarray) -> float:
+    """The first maximum of ``xs`` minus the next minimum (m/s^2; sub-sample refined); 0 without a maximum."""
+    if kmax.size == 0:
+        return 0.0
+    m = kmax[0]
+    _, vmax = _refine(xs, kmax[:1])
+    later = kmin[kmin > m]
+    if later.size:
+        _, vmin = _refine(-xs, later[:1])
+        vmin = -vmin
+    else:
+        vmin = np.array([np.min(xs[m:])])
+    return float(vmax[0] - vmin[0])
+
+
+def _frequency_and_damping(xs: np.ndarray, kmax: np.ndarray, prom: float, fs: float, band, out: dict) -> None:
+    """``shuffle_frequency_hz`` and ``damping_ratio`` into ``out`` from the positive peaks of ``xs``
+    above ``prom``: their mean spacing, and their mean logarithmic decrement ``d`` as
+    ``zeta = d / sqrt(4 pi^2 + d^2)``; nothing with fewer than two peaks."""
+    pos = kmax[xs[kmax] > prom]
+    if pos.size < 2:
+        return
+    off, val = _refine(xs, pos)
+    tp = (pos + off) * (1.0 / fs)
+    out["shuffle_frequency_hz"] = float((pos.size - 1) / (tp[-1] - tp[0]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d1 = float(np.mean(np.log(val[:-1] / val[1:])))
+    # a damping ratio of the shuffle only from peaks at a shuffle's pace: peaks slower than the shuffle
+    # band (a drift, an estimator wandering under noise) have no decrement per shuffle period
+    in_band = band is None or band[0] <= out["shuffle_frequency_hz"] <= band[1]
+    if math.isfinite(d1) and in_band:
+        out["damping_ratio"] = d1 / math.sqrt(4.0 * math.pi**2 + d1 * d1)
+
+
 def _event_core(
     t: np.ndarray,
     a: np.ndarray,
@@ -217,20 +346,24 @@ def _event_core(
     peak_threshold: float,
     energy_taper: float | None,
 ) -> dict:
+    """The indices of one event (see :func:`event_indices`) on the prepared trace and its derived signals.
+
+    ``a_f``, ``jerk`` and ``a_w`` are the low-passed acceleration, its derivative and the Wd-weighted
+    acceleration of the whole trace (:func:`_derived`); the event's window is ``[t0, t_end]`` (s).  The
+    steps: the window and its levels (:func:`_levels`), the indices that need no step size, then with a
+    step of at least ``min_delta`` the delay and rise (:func:`_delay_and_rise`), the overshoot and
+    settling (:func:`_settling_time`) of the sign-aware deviation ``x`` from the new level, and the
+    shuffle after the 90 % crossing: its extrema above the noise floor (:func:`_noise_floor`,
+    :func:`_shuffle_extrema`), the first peak-to-peak (:func:`_first_shuffle_pp`), frequency and damping
+    (:func:`_frequency_and_damping`).
+    """
     out = _nan_event(t0, t_end)
     i0 = int(np.searchsorted(t, t0, side="left"))
     i1 = int(np.searchsorted(t, t_end, side="right"))
     if i1 - i0 < 4:
         return out
     tw = t[i0:i1]
-
-    # levels
-    ipre = int(np.searchsorted(t, t0 - PRE_WINDOW, side="left"))
-    a0 = float(np.mean(a[ipre:i0])) if i0 > ipre else float(a[i0])
-    ss_len = min(SS_WINDOW, 0.5 * (tw[-1] - tw[0]))
-    iss = i0 + int(np.searchsorted(tw, tw[-1] - ss_len, side="left"))
-    iss = min(iss, i1 - 1)
-    a_ss = float(np.mean(a[iss:i1]))
+    a0, a_ss, iss = _levels(t, a, t0, i0, i1)
     delta = a_ss - a0
     out.update(a0=a0, a_ss=a_ss, delta=delta)
 
@@ -243,100 +376,23 @@ def _event_core(
         return out
     sgn = 1.0 if delta > 0 else -1.0
     mag = abs(delta)
-    afw = a_f[i0:i1]
-
-    # delay and rise on the normalised low-passed response (with the sample
-    # before t0 so that a crossing between samples is interpolated)
-    j0 = 1 if i0 > 0 else 0
-    tt = t[i0 - j0 : i1]
-    y = (a_f[i0 - j0 : i1] - a0) / delta
-    t10, _ = _crossing(tt, y, 0.1, k_from=j0)
-    t90, k90 = _crossing(tt, y, 0.9, k_from=j0)
-    if math.isfinite(t10):
-        t10 = max(t10, t0)
-        out["response_delay"] = t10 - t0
-    if math.isfinite(t90):
-        t90 = max(t90, t0)
-        if math.isfinite(t10):
-            out["rise_time"] = t90 - t10
+    k90, j0 = _delay_and_rise(t, a_f, t0, i0, i1, a0, delta, out)
 
     # sign-aware deviation from the new level
-    x = (afw - a_ss) * sgn
+    x = (a_f[i0:i1] - a_ss) * sgn
     out["overshoot"] = float(np.max(x)) / mag
-
-    # settling: last exit from the 5 % band
-    e = np.abs(x)
-    bnd = SETTLING_BAND * mag
-    outside = e > bnd
-    if not outside.any():
-        out["settling_time"] = 0.0
-    else:
-        k = int(outside.size - 1 - np.argmax(outside[::-1]))
-        if k < outside.size - 1:
-            ts = tw[k] + (e[k] - bnd) / (e[k] - e[k + 1]) * (tw[k + 1] - tw[k])
-            out["settling_time"] = float(ts - t0)
+    out["settling_time"] = _settling_time(x, tw, mag, t0)
 
     # shuffle: extrema of x after the 90 % crossing
     if k90 < 0:
         return out
-    k90w = max(k90 - j0, 0)
-    xs = x[k90w:]
+    xs = x[max(k90 - j0, 0):]
     if xs.size < 3:
         return out
-    # peaks of noise are not a shuffle: in event windows of NOISE_TAIL_MIN_WINDOW or more the threshold is
-    # also NOISE_SIGMAS x the standard deviation of the detrended low-passed acceleration over the
-    # steady-state window at the end, where the event no longer moves it (sensor noise passed by a closed
-    # loop, road).  A noise-free trace has ~0 there and keeps peak_threshold |delta|; a residual shuffle in
-    # the tail only raises the floor above its own last peaks, which leaves the decrement of an exponential
-    # decay unchanged.  Shorter windows (braking's 0.5-1.7 s) end inside the shuffle: no floor.  The
-    # window before t0 is no noise reference either: it holds the previous event's tail, and a closed
-    # loop pinned at a torque limit there passes less noise than at the new operating point.
-    # A tail is taken for noise when it is small against the step (1 sigma at most NOISE_MAX_FRACTION |delta|:
-    # a sine that small stays under the 5 % threshold anyway) or against the response's largest swing (its
-    # floor under NOISE_MAX_SWING of it); otherwise it is a swing that matters (an undamped or growing
-    # shuffle: 5 sigma of a sine is 3.5 times its amplitude) and there is no floor.
-    noise = 0.0
-    if tw[-1] - tw[0] >= NOISE_TAIL_MIN_WINDOW and i1 - iss >= 10 and xs.size:
-        noise = float(np.std(_sig.detrend(a_f[iss:i1])))
-        if not (noise <= NOISE_MAX_FRACTION * mag or NOISE_SIGMAS * noise <= NOISE_MAX_SWING * float(np.max(np.abs(xs)))):
-            noise = 0.0
-    prom = max(peak_threshold * mag, NOISE_SIGMAS * noise)
-    # quantise to prom/1000 so that rounding-level wiggles on flat stretches
-    # are not local extrema (keeps find_peaks' prominence search cheap)
-    xq = np.round(xs * (1000.0 / prom)) if prom > 0 else xs
-    pq = 1000.0 if prom > 0 else 0.0
-    kmax, _ = _sig.find_peaks(xq, prominence=pq)
-    kmin, _ = _sig.find_peaks(-xq, prominence=pq)
-    # the quantisation can give two maxima of a flat top the same height, and then each one's prominence
-    # reaches past the other; judged on x itself, the ripple between them is what it is
-    kmax = _merge_shallow(xs, kmax, prom)
-    kmin = _merge_shallow(-xs, kmin, prom)
-    dt = 1.0 / fs
-    if kmax.size == 0:
-        out["first_shuffle_pp"] = 0.0
-    else:
-        m = kmax[0]
-        _, vmax = _refine(xs, kmax[:1])
-        later = kmin[kmin > m]
-        if later.size:
-            _, vmin = _refine(-xs, later[:1])
-            vmin = -vmin
-        else:
-            vmin = np.array([np.min(xs[m:])])
-        out["first_shuffle_pp"] = float(vmax[0] - vmin[0])
-
-    pos = kmax[xs[kmax] > prom]
-    if pos.size >= 2:
-        off, val = _refine(xs, pos)
-        tp = (pos + off) * dt
-        out["shuffle_frequency_hz"] = float((pos.size - 1) / (tp[-1] - tp[0]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d1 = float(np.mean(np.log(val[:-1] / val[1:])))
-        # a damping ratio of the shuffle only from peaks at a shuffle's pace: peaks slower than the shuffle
-        # band (a drift, an estimator wandering under noise) have no decrement per shuffle period
-        in_band = band is None or band[0] <= out["shuffle_frequency_hz"] <= band[1]
-        if math.isfinite(d1) and in_band:
-            out["damping_ratio"] = d1 / math.sqrt(4.0 * math.pi**2 + d1 * d1)
+    prom = max(peak_threshold * mag, NOISE_SIGMAS * _noise_floor(tw, a_f, iss, i1, xs, mag))
+    kmax, kmin = _shuffle_extrema(xs, prom)
+    out["first_shuffle_pp"] = _first_shuffle_pp(xs, kmax, kmin)
+    _frequency_and_damping(xs, kmax, prom, fs, band, out)
     return out
 
 
@@ -498,6 +554,22 @@ def detect_events(
     of it (onset during a still ringing shuffle).  Because ``a_f`` is
     zero-phase, t0 falls a few tens of ms before the first visible change.
     See docs/indices.md for the known limits.
+
+    Parameters
+    ----------
+    t, a : array_like
+        Uniformly sampled time (s) and acceleration (m/s^2).
+    threshold : float
+        Smallest step (m/s^2) that is an event.
+    min_separation : float
+        Smallest time between two events (s).
+    fc : float or None
+        Cut-off of the zero-phase low-pass (Hz); None: no low-pass.
+
+    Returns
+    -------
+    list of float
+        The onset times t0 (s), sorted; empty for an unusable trace.
     """
     prep = _prepare(t, a)
     if prep is None:
@@ -506,6 +578,12 @@ def detect_events(
     a_f = lowpass_zero_phase(a, fs, fc)
     jerk = np.gradient(a_f, 1.0 / fs)
     return _detect(t, a, jerk, fs, threshold, min_separation)
+
+
+def _event_times(events) -> tuple[list[float], list[float]]:
+    """Given event times (s): the finite ones sorted, and the non-finite ones (kept as NaN events)."""
+    given = [float(e) for e in np.atleast_1d(np.asarray(events, dtype=float))]
+    return sorted(e for e in given if math.isfinite(e)), [e for e in given if not math.isfinite(e)]
 
 
 def trace_indices(
@@ -532,6 +610,22 @@ def trace_indices(
     indices are merged into ``out`` under the same names, except ``vdv`` and
     ``peak_jerk`` which are the whole-trace values: the first event's are
     ``event_vdv`` and ``event_peak_jerk``.  Without events these are NaN.
+
+    Parameters
+    ----------
+    t, a : array_like
+        Uniformly sampled time (s) and acceleration (m/s^2).
+    events : list of float, optional
+        Event times t0 (s); None: detected (:func:`detect_events` with ``threshold``).
+    fc, band, min_delta, peak_threshold, energy_taper
+        As :func:`event_indices` takes them.
+    threshold : float
+        The detector's smallest step (m/s^2) when ``events`` is None.
+
+    Returns
+    -------
+    dict
+        The whole-trace indices, the first event's and ``events`` (units: :mod:`drivesynth.verify.catalogue`).
     """
     out: dict = dict.fromkeys(TRACE_KEYS, math.nan)
     for k in EVENT_KEYS:
@@ -549,23 +643,16 @@ def trace_indices(
         out["crest_factor"] = float(iso2631.crest_factor(a_w))
         out["peak_jerk"] = float(np.max(np.abs(jerk)))
 
-        bad: list[float] = []
         if events is None:
-            t0s = _detect(t, a, jerk, fs, threshold, 0.5)
+            t0s, bad = _detect(t, a, jerk, fs, threshold, 0.5), []
         else:
-            given = [float(e) for e in np.atleast_1d(np.asarray(events, dtype=float))]
-            t0s = sorted(e for e in given if math.isfinite(e))
-            bad = [e for e in given if not math.isfinite(e)]
+            t0s, bad = _event_times(events)
         evs = []
         for i, t0 in enumerate(t0s):
             t_end = t0s[i + 1] if i + 1 < len(t0s) else float(t[-1])
             if t[0] <= t0 < t[-1] and t_end > t0:
-                evs.append(
-                    _event_core(
-                        t, a, a_f, jerk, a_w, fs, t0, t_end,
-                        band, min_delta, peak_threshold, energy_taper,
-                    )
-                )
+                evs.append(_event_core(t, a, a_f, jerk, a_w, fs, t0, t_end, band, min_delta, peak_threshold,
+                                       energy_taper))
             else:
                 evs.append(_nan_event(t0, t_end))
         evs.extend(_nan_event(e) for e in bad)  # non-finite event times last

@@ -26,7 +26,7 @@ response of the analog filter to the sampled signal.  See docs/indices.md.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import numpy as np
 from scipy import fft as _fft
@@ -91,11 +91,26 @@ def weighting_sections(
     Q6: float | None = None,
     K: float = 1.0,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Second-order analog sections ``(b, a)`` (descending powers of s) of a weighting.
+    """Second-order analog sections of a weighting.
 
-    ``f1`` / ``f2`` None drop the high- / low-pass; ``f4`` None drops the a-v
-    transition (``f3`` None keeps it without its zero); the upward step is
-    included only when ``f5, Q5, f6, Q6`` are all given.
+    Parameters
+    ----------
+    f1, f2 : float or None
+        Band-limiting high- and low-pass corner frequencies (Hz); None drops the filter.
+    f3, f4 : float or None
+        The a-v transition's zero and pole frequencies (Hz); ``f4`` None drops the transition, ``f3`` None
+        keeps it without its zero.
+    Q4 : float or None
+        The transition's pole quality factor.
+    f5, Q5, f6, Q6 : float, optional
+        The upward step (Hz, quality factors); included only when all four are given.
+    K : float
+        The gain.
+
+    Returns
+    -------
+    list of (ndarray, ndarray)
+        The sections ``(b, a)``, coefficients in descending powers of s.
     """
     two_pi = 2.0 * math.pi
     secs: list[tuple[np.ndarray, np.ndarray]] = []
@@ -140,9 +155,17 @@ def weighting_analog(
     Q6: float | None = None,
     K: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Analog weighting ``H(s) = b(s)/a(s)`` as polynomial coefficients in s (descending).
+    """Analog weighting ``H(s) = b(s)/a(s)`` from the ISO 8041 filter definitions (see module docstring).
 
-    Built from the ISO 8041 filter definitions (see module docstring).
+    Parameters
+    ----------
+    f1, f2, f3, f4, Q4, f5, Q5, f6, Q6, K
+        As :func:`weighting_sections` takes them (frequencies in Hz).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``b`` and ``a``, polynomial coefficients in s (descending powers).
     """
     b = np.array([1.0])
     a = np.array([1.0])
@@ -153,22 +176,47 @@ def weighting_analog(
 
 
 def wd_analog() -> tuple[np.ndarray, np.ndarray]:
-    """ISO 2631-1 / ISO 8041 ``Wd`` (horizontal) weighting as ``(b, a)`` in s."""
+    """ISO 2631-1 / ISO 8041 ``Wd`` (horizontal) weighting.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``(b, a)``, polynomial coefficients in s (descending powers).
+    """
     return weighting_analog(**WEIGHTINGS["Wd"])
 
 
 def wk_analog() -> tuple[np.ndarray, np.ndarray]:
-    """ISO 2631-1 / ISO 8041 ``Wk`` (vertical) weighting as ``(b, a)`` in s."""
+    """ISO 2631-1 / ISO 8041 ``Wk`` (vertical) weighting.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``(b, a)``, polynomial coefficients in s (descending powers).
+    """
     return weighting_analog(**WEIGHTINGS["Wk"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _sections(name: str) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
     return tuple(weighting_sections(**WEIGHTINGS[name]))
 
 
 def weighting_response(freq_hz, name: str = "Wd") -> np.ndarray:
-    """Complex analog response ``H(j 2 pi f)`` (evaluated section by section)."""
+    """Complex analog response ``H(j 2 pi f)`` (evaluated section by section).
+
+    Parameters
+    ----------
+    freq_hz : array_like
+        Frequencies (Hz).
+    name : str
+        "Wd" or "Wk".
+
+    Returns
+    -------
+    ndarray
+        The complex response (dimensionless).
+    """
     key = _canonical(name)
     s = 2j * math.pi * np.asarray(freq_hz, dtype=float)
     h = np.ones_like(s)
@@ -178,12 +226,25 @@ def weighting_response(freq_hz, name: str = "Wd") -> np.ndarray:
 
 
 def weighting_gain(freq_hz, name: str = "Wd") -> np.ndarray | float:
-    """``|H(j 2 pi f)|`` of the analog weighting ``name`` ("Wd" or "Wk")."""
+    """``|H(j 2 pi f)|`` of the analog weighting ``name``.
+
+    Parameters
+    ----------
+    freq_hz : float or array_like
+        Frequencies (Hz).
+    name : str
+        "Wd" or "Wk".
+
+    Returns
+    -------
+    float or ndarray
+        The gain (dimensionless).
+    """
     g = np.abs(weighting_response(freq_hz, name))
     return float(g) if g.ndim == 0 else g
 
 
-@lru_cache(maxsize=None)
+@cache
 def _tail_seconds(name: str) -> float:
     sigma = min(float(np.min(-np.roots(a).real)) for _, a in _sections(name) if len(a) > 1)
     return math.log(1.0 / _TAIL_TOL) / sigma
@@ -255,11 +316,23 @@ def weight(a, fs: float, name: str = "Wd", initial: str = "steady") -> np.ndarra
 
 
 def vdv(a, fs: float, name: str | None = "Wd") -> np.ndarray | float:
-    """Vibration dose value ``(integral a_w^4 dt)^(1/4)`` in m/s^1.75 (ISO 2631-1).
+    """Vibration dose value ``(integral a_w^4 dt)^(1/4)`` (ISO 2631-1).
 
-    ``a`` is weighted with ``name`` first; pass ``name=None`` when ``a`` is
-    already the weighted acceleration.  The integral is the rectangle sum
-    ``sum(a_w^4) / fs``.  An empty record gives NaN.
+    The integral is the rectangle sum ``sum(a_w^4) / fs``.
+
+    Parameters
+    ----------
+    a : array_like
+        Acceleration (m/s^2), along the last axis.
+    fs : float
+        Sampling rate (Hz).
+    name : str or None
+        The weighting applied first ("Wd", "Wk"); None when ``a`` is already the weighted acceleration.
+
+    Returns
+    -------
+    float or ndarray
+        VDV in m/s^1.75; NaN for an empty record.
     """
     fs = _check_fs(fs)
     aw = np.asarray(a, dtype=float) if name is None else weight(a, fs, name)
@@ -270,7 +343,18 @@ def vdv(a, fs: float, name: str | None = "Wd") -> np.ndarray | float:
 
 
 def rms(a_w) -> np.ndarray | float:
-    """r.m.s. ``sqrt(mean(a_w^2))`` along the last axis (NaN if empty)."""
+    """r.m.s. ``sqrt(mean(a_w^2))`` along the last axis.
+
+    Parameters
+    ----------
+    a_w : array_like
+        Weighted acceleration (m/s^2).
+
+    Returns
+    -------
+    float or ndarray
+        m/s^2; NaN if empty.
+    """
     x = np.asarray(a_w, dtype=float)
     if x.shape[-1] == 0:
         return _scalar(np.full(x.shape[:-1], np.nan))
@@ -297,9 +381,21 @@ def running_rms(a_w, fs: float, tau: float = 1.0) -> np.ndarray:
 
 
 def running_rms_mtvv(a_w, fs: float, tau: float = 1.0) -> np.ndarray | float:
-    """Maximum transient vibration value: max of :func:`running_rms` (m/s^2).
+    """Maximum transient vibration value: max of :func:`running_rms`.
 
-    A record shorter than ``tau`` gives its plain r.m.s.; an empty one NaN.
+    Parameters
+    ----------
+    a_w : array_like
+        Weighted acceleration (m/s^2).
+    fs : float
+        Sampling rate (Hz).
+    tau : float
+        Integration time of the running r.m.s. (s).
+
+    Returns
+    -------
+    float or ndarray
+        MTVV in m/s^2; a record shorter than ``tau`` gives its plain r.m.s., an empty one NaN.
     """
     r = running_rms(a_w, fs, tau)
     if r.shape[-1] == 0:
@@ -308,7 +404,18 @@ def running_rms_mtvv(a_w, fs: float, tau: float = 1.0) -> np.ndarray | float:
 
 
 def crest_factor(a_w) -> np.ndarray | float:
-    """``max |a_w| / rms(a_w)`` (NaN for an empty or all-zero record)."""
+    """Crest factor ``max |a_w| / rms(a_w)``.
+
+    Parameters
+    ----------
+    a_w : array_like
+        Weighted acceleration (m/s^2).
+
+    Returns
+    -------
+    float or ndarray
+        Dimensionless; NaN for an empty or all-zero record.
+    """
     x = np.asarray(a_w, dtype=float)
     if x.shape[-1] == 0:
         return _scalar(np.full(x.shape[:-1], np.nan))

@@ -14,8 +14,8 @@ indices (verify.indices) do not apply to it; these do:
   clutch lock-up (Slip -> Close) after ``man_t0``.
 * ``manoeuvre_time = man_t1 - man_t0`` [s]: for a launch the lock-up time
   after the engagement starts (0.5 to 1 s is usual), for a shift with torque
-  interruption the whole shift (0.5 to 1 s), see
-  shared/reference/vehicle-parameters.md.  NaN when it never ends.
+  interruption the whole shift (0.5 to 1 s), see the reference note
+  "Reference parameters for the default vehicle".  NaN when it never ends.
 * ``lockup``: 1 when the run ends with the clutch closed and a gear engaged.
 * ``manoeuvre_peak_jerk`` [m/s^3]: max |d a_f / dt| with a_f the 10 Hz
   zero-phase low-pass of the acceleration (the same filter as the pedal-step
@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from drivesynth.base.signal import lowpass_zero_phase
 from drivesynth.models.detailed import layout as L
 
 #: the judged / plotted indices, then the window they were taken over
@@ -55,7 +56,17 @@ POST_WINDOW = 1.0
 
 
 def is_manoeuvre(scen) -> bool:
-    """True when the scenario shifts, opens / closes the clutch or launches."""
+    """Whether a scenario shifts, opens / closes the clutch or launches.
+
+    Parameters
+    ----------
+    scen : Scenario
+
+    Returns
+    -------
+    bool
+        True when the gear lever or the clutch pressure moves, or the clutch starts not closed.
+    """
     if scen.initial.clutch != "close":
         return True
     u = scen.sample_inputs(scen.n_samples)
@@ -63,7 +74,19 @@ def is_manoeuvre(scen) -> bool:
 
 
 def manoeuvre_start(scen, plan_start: float | None = None) -> float:
-    """``man_t0`` (see the module docstring); NaN when the scenario is not a manoeuvre."""
+    """``man_t0`` (see the module docstring).
+
+    Parameters
+    ----------
+    scen : Scenario
+    plan_start : float, optional
+        The plan's ``t_start`` (s) for a ``plan =`` scenario.
+
+    Returns
+    -------
+    float
+        The start in s; NaN when the scenario is not a manoeuvre.
+    """
     if plan_start is not None:
         return float(plan_start)
     if not is_manoeuvre(scen):
@@ -82,10 +105,24 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
 
 
 def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | None = None) -> dict[str, float]:
-    """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result; ``idle``: the
-    engine's idle speed in rad/s (for ``omega_e_min_idle``; NaN without it)."""
-    from drivesynth.verify.indices import lowpass_zero_phase
+    """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result.
 
+    Parameters
+    ----------
+    res : SimulationResult
+        The case's run on H_M.
+    scen : Scenario
+        Its scenario.
+    plan_start : float, optional
+        The plan's ``t_start`` (s), see :func:`manoeuvre_start`.
+    idle : float, optional
+        The engine's idle speed (rad/s), for ``omega_e_min_idle`` (NaN without it).
+
+    Returns
+    -------
+    dict
+        Index -> value (units in the module docstring); all NaN when the case is not a manoeuvre.
+    """
     out = {k: math.nan for k in MANOEUVRE_KEYS}
     t0 = manoeuvre_start(scen, plan_start)
     if math.isnan(t0):

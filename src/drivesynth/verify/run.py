@@ -27,18 +27,31 @@ from pathlib import Path
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.io import atomic_write_text
-from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
-from drivesynth.spec.requirements import Requirements, load_requirements
-from drivesynth.verify.cases import EVENT_AGG_KEYS, META_KEYS, PARAM_PREFIX, PER_EVENT_KEYS, SIM_KEYS, TRACE_KEYS, Context, expand
-from drivesynth.verify.backlash import BACKLASH_KEYS
-from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS
 from drivesynth.base.parallel import default_workers
+from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
+from drivesynth.spec.common import repo_root
+from drivesynth.spec.requirements import Requirements, load_requirements
+from drivesynth.verify.backlash import BACKLASH_KEYS
+from drivesynth.verify.cases import (
+    EVENT_AGG_KEYS,
+    INDEX_KEYS,
+    META_KEYS,
+    PARAM_PREFIX,
+    PER_EVENT_KEYS,
+    SIM_KEYS,
+    TRACE_KEYS,
+    Context,
+    expand,
+)
+from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS
 from drivesynth.verify.sweep import run_cases
 from drivesynth.verify.verdicts import check_requirements, evaluate_all, index_statistics
 
 
 @dataclass
 class Verification:
+    """A verification's campaign, requirements, rows, verdicts and summary, and what it wrote."""
+
     campaign: Campaign
     requirements: list[Requirements]
     rows: list[dict]
@@ -50,20 +63,47 @@ class Verification:
 
     @property
     def passed(self) -> bool:
+        """True when no requirement fails."""
         return all(v["verdict"] != "fail" for v in self.verdicts)
 
     @property
     def exit_code(self) -> int:
+        """0 when every requirement passes, 1 when one fails."""
         return 0 if self.passed else 1
 
 
 def as_campaign(campaign: Campaign | str | os.PathLike | None) -> Campaign:
+    """A campaign from a Campaign, a path, a name in verification/campaigns/ or None (default).
+
+    Parameters
+    ----------
+    campaign : Campaign, str, path or None
+
+    Returns
+    -------
+    Campaign
+    """
     if isinstance(campaign, Campaign):
         return campaign
     return load_campaign(campaign_path(campaign))
 
 
 def load_campaign_requirements(campaign: Campaign) -> list[Requirements]:
+    """The campaign's requirement files, each checked against its indices and controllers.
+
+    Parameters
+    ----------
+    campaign : Campaign
+
+    Returns
+    -------
+    list of Requirements
+
+    Raises
+    ------
+    drivesynth.base.errors.SpecError
+        For an unknown index or controller name.
+    """
     out = []
     for p in campaign.requirement_paths:
         r = load_requirements(p)
@@ -73,7 +113,17 @@ def load_campaign_requirements(campaign: Campaign) -> list[Requirements]:
 
 
 def columns(rows: list[dict]) -> list[str]:
-    """The CSV column order: identity, parameters, simulation, indices, backlash, manoeuvre, per-event."""
+    """The CSV column order: identity, parameters, simulation, indices, backlash, manoeuvre, per-event.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The case rows (their parameters and the largest number of events set the columns).
+
+    Returns
+    -------
+    list of str
+    """
     params = sorted({k for r in rows for k in r if k.startswith(PARAM_PREFIX)})
     n_ev = max((int(r.get("n_events", 0)) for r in rows), default=0)
     per_ev = [f"e{i}.{k}" for i in range(1, n_ev + 1) for k in PER_EVENT_KEYS]
@@ -92,6 +142,16 @@ def _cell(v) -> str:
 
 
 def rows_to_csv(rows: list[dict]) -> str:
+    """The text of ``indices.csv``: the :func:`columns`, floats with ``repr`` (exact round trip).
+
+    Parameters
+    ----------
+    rows : list of dict
+
+    Returns
+    -------
+    str
+    """
     cols = columns(rows)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -102,7 +162,16 @@ def rows_to_csv(rows: list[dict]) -> str:
 
 
 def read_indices_csv(path) -> list[dict]:
-    """Rows of an indices.csv as dicts of strings (for :func:`~drivesynth.verify.cases.case_from_row`)."""
+    """Rows of an indices.csv as dicts of strings (for :func:`~drivesynth.verify.cases.case_from_row`).
+
+    Parameters
+    ----------
+    path : path
+
+    Returns
+    -------
+    list of dict
+    """
     with open(path, newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
 
@@ -120,13 +189,13 @@ def _json_clean(x):
 
 
 def to_json(obj) -> str:
+    """JSON text of ``obj`` (indented, NaN and infinities as null, numpy scalars as numbers)."""
     return json.dumps(_json_clean(obj), indent=2, allow_nan=False) + "\n"
 
 
 
 def default_out(campaign: Campaign) -> Path:
-    from drivesynth.spec.common import repo_root
-
+    """The default report folder, ``reports/<campaign name>/`` under the repository (or the working folder)."""
     root = repo_root() or Path.cwd()
     return root / "reports" / campaign.name
 
@@ -148,9 +217,26 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
                     write: bool = True) -> Verification:
     """Run a campaign and judge it (see the module docstring).
 
-    ``campaign``: a Campaign, a path, a bare name in verification/campaigns/,
-    or None for default.toml.  ``out``: the report folder (default
-    reports/<campaign name>/); ``write=False`` writes nothing.
+    Parameters
+    ----------
+    campaign : Campaign, str, path or None
+        A Campaign, a path, a bare name in verification/campaigns/, or None for default.toml.
+    out : path, optional
+        The report folder (default reports/<campaign name>/).
+    workers : int, optional
+        Local worker processes (default: all cores).
+    scheduler : str, optional
+        The address of a Dask scheduler to run on instead.
+    progress : bool, optional
+        Show a progress bar (default: on a terminal).
+    client : dask.distributed.Client, optional
+        A Dask client to run on.
+    write : bool
+        False writes nothing.
+
+    Returns
+    -------
+    Verification
     """
     camp = as_campaign(campaign)
     reqs = load_campaign_requirements(camp)
@@ -177,8 +263,6 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
 
 def _campaign_ref(camp: Campaign) -> str:
     src = Path(camp.source)
-    from drivesynth.spec.common import repo_root
-
     root = repo_root()
     try:
         if root is not None and src.resolve().parent == (root / "verification" / "campaigns").resolve():
@@ -189,8 +273,20 @@ def _campaign_ref(camp: Campaign) -> str:
 
 
 def controller_verdicts(reqs: list[Requirements], rows: list[dict], ref=None) -> dict:
-    """Every requirement judged on each controller's cases alone: {controller: {requirement id: {verdict,
-    n_cases, n_failed, worst_value, margin, worst_case_id}}} (the side-by-side view of the report)."""
+    """Every requirement judged on each controller's cases alone (the side-by-side view of the report).
+
+    Parameters
+    ----------
+    reqs : list of Requirements
+    rows : list of dict
+    ref : str, optional
+        How the replay command names the campaign.
+
+    Returns
+    -------
+    dict
+        {controller: {requirement id: {verdict, n_cases, n_failed, worst_value, margin, worst_case_id}}}
+    """
     out: dict[str, dict] = {}
     for c in sorted({str(r["controller"]) for r in rows}):
         mine = [r for r in rows if str(r["controller"]) == c]
@@ -203,12 +299,28 @@ def controller_verdicts(reqs: list[Requirements], rows: list[dict], ref=None) ->
 
 def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], verdicts: list[dict], wall: float,
                   workers, scheduler) -> dict:
+    """The ``summary.json`` of a verification (all but its ``by_controller`` part).
+
+    Parameters
+    ----------
+    camp : Campaign
+    reqs : list of Requirements
+    rows : list of dict
+    verdicts : list of dict
+    wall : float
+        The sweep's wall time (s).
+    workers : int or None
+    scheduler : str or None
+
+    Returns
+    -------
+    dict
+        Campaign identity and hashes, verdicts, simulation status counts, index statistics, the run's timing.
+    """
     statuses: dict[str, int] = {}
     for r in rows:
         statuses[str(r["status"])] = statuses.get(str(r["status"]), 0) + 1
     n_fail = sum(1 for v in verdicts if v["verdict"] == "fail")
-    from drivesynth.verify.cases import INDEX_KEYS
-
     return {
         "campaign": {
             "name": camp.name, "description": camp.campaign.description, "source": camp.source,
@@ -230,5 +342,5 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     }
 
 
-__all__ = ["Verification", "columns", "read_indices_csv", "rows_to_csv", "to_json",
-           "verify_campaign"]
+__all__ = ["Verification", "as_campaign", "build_summary", "columns", "controller_verdicts", "default_out",
+           "load_campaign_requirements", "read_indices_csv", "rows_to_csv", "to_json", "verify_campaign"]

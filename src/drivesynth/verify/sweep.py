@@ -31,6 +31,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.parallel import default_workers, start_method
+from drivesynth.sim.simulate import simulate
+from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.verify.cases import Case, Context, run_case
 
 _WORKER_CTX: Context | None = None
@@ -180,9 +182,6 @@ def warm_dask(client) -> None:
 
 
 def _warm() -> bool:
-    from drivesynth.sim.simulate import simulate
-    from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
-
     simulate(load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd")))
     return True
 

@@ -15,10 +15,25 @@ from drivesynth.verify.indices import detect_events, trace_indices
 __all__ = ["read_trace", "trace_summary"]
 
 def read_trace(path):
-    """(t, a, resampled) from a CSV trace with ``time[s]`` and ``a_vehicle[m/s^2]`` columns.
+    """Read a CSV trace with ``time[s]`` and ``a_vehicle[m/s^2]`` columns.
 
     A non-uniformly sampled trace (steps differing by more than 1 %) is
     linearly resampled onto a uniform grid at its median step.
+
+    Parameters
+    ----------
+    path : path
+        The CSV file.
+
+    Returns
+    -------
+    (ndarray, ndarray, bool)
+        Time (s), acceleration (m/s^2) and whether the trace was resampled.
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        On a missing file, missing columns or unusable values (one line with the fix).
     """
     p = Path(path)
     if not p.is_file():
@@ -62,7 +77,22 @@ def read_trace(path):
 
 
 def trace_summary(t, a, events=None) -> dict:
-    """The ``indices`` JSON of a trace: whole-trace values and the first event's, plus every event."""
+    """The ``indices`` JSON of a trace: whole-trace values and the first event's, plus every event.
+
+    Parameters
+    ----------
+    t, a : ndarray
+        Uniformly sampled time (s) and acceleration (m/s^2).
+    events : sequence of float, optional
+        Event times (s); default: detected.
+
+    Returns
+    -------
+    dict
+        ``n_samples``, ``fs_hz``, ``events_detected`` and the indices of
+        :func:`~drivesynth.verify.indices.trace_indices` (units: :mod:`drivesynth.verify.catalogue`),
+        ``events`` one dict per event.
+    """
     evs = list(events) if events is not None else detect_events(t, a)
     ti = trace_indices(t, a, events=evs)
     out = {"n_samples": int(len(t)), "fs_hz": float((len(t) - 1) / (t[-1] - t[0])),

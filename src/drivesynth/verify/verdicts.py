@@ -24,7 +24,17 @@ _EVENT_COL = re.compile(r"^e([1-9][0-9]*)\.(.+)$")
 
 
 def is_index_column(name: str) -> bool:
-    """A numeric column a requirement can name (fixed ones, ``e<k>.<key>``, ``param.<key>``)."""
+    """Whether a column is numeric and a requirement can name it.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    bool
+        True for the fixed indices, ``gear``, ``speed_kmh``, ``e<k>.<key>`` and ``param.<key>``.
+    """
     if name in INDEX_KEYS or name in ("gear", "speed_kmh"):
         return True
     m = _EVENT_COL.match(name)
@@ -34,7 +44,18 @@ def is_index_column(name: str) -> bool:
 
 
 def check_requirements(reqs: Requirements, controllers: Iterable[str] | None = None) -> None:
-    """SpecError for unknown index names (and, given the campaign's controllers, unknown controller names)."""
+    """Check the index names (and, given the campaign's controllers, the controller names) of requirements.
+
+    Parameters
+    ----------
+    reqs : Requirements
+    controllers : iterable of str, optional
+
+    Raises
+    ------
+    drivesynth.base.errors.SpecError
+        For an unknown index or controller name.
+    """
     reqs.check_indices(INDEX_KEYS, is_index_column)
     if controllers is not None:
         reqs.check_controllers(controllers)
@@ -54,7 +75,20 @@ def _replay(row: dict, campaign_ref: str | None) -> str:
 
 
 def worst_case_info(row: dict, campaign_ref: str | None = None) -> dict:
-    """What identifies a case and replays it."""
+    """What identifies a case and replays it.
+
+    Parameters
+    ----------
+    row : dict
+        The case's row.
+    campaign_ref : str, optional
+        How the replay command names the campaign.
+
+    Returns
+    -------
+    dict
+        Identity, parameters, sensors and the ``replay`` command.
+    """
     info = {k: row.get(k) for k in ("case", "case_id", "sweep", "sample", "controller", "scenario", "class",
                                      "gear", "speed_kmh", "seed")}
     info["parameters"] = {k[len(PARAM_PREFIX):]: v for k, v in row.items() if k.startswith(PARAM_PREFIX)
@@ -66,7 +100,20 @@ def worst_case_info(row: dict, campaign_ref: str | None = None) -> dict:
 
 
 def evaluate(req: Requirement, rows: Sequence[dict], campaign_ref: str | None = None) -> dict:
-    """The verdict of one requirement over ``rows``."""
+    """The verdict of one requirement over ``rows`` (see the module docstring).
+
+    Parameters
+    ----------
+    req : Requirement
+    rows : sequence of dict
+    campaign_ref : str, optional
+        How the replay command names the campaign.
+
+    Returns
+    -------
+    dict
+        Verdict, case counts, worst value and margin (the index's unit), the worst case.
+    """
     sel = [r for r in rows if req.applies_to(str(r["class"]), str(r["controller"]), str(r["controller_kind"]))]
     out = {
         "id": req.id, "description": req.description, "index": req.index, "sense": req.sense,
@@ -112,6 +159,18 @@ def evaluate(req: Requirement, rows: Sequence[dict], campaign_ref: str | None = 
 
 
 def evaluate_all(req_sets: Sequence[Requirements], rows: Sequence[dict], campaign_ref: str | None = None) -> list[dict]:
+    """The verdicts of every requirement of every requirement file (:func:`evaluate`).
+
+    Parameters
+    ----------
+    req_sets : sequence of Requirements
+    rows : sequence of dict
+    campaign_ref : str, optional
+
+    Returns
+    -------
+    list of dict
+    """
     out = []
     for rs in req_sets:
         for req in rs.requirement:
@@ -122,7 +181,18 @@ def evaluate_all(req_sets: Sequence[Requirements], rows: Sequence[dict], campaig
 
 
 def case_verdicts(req_sets: Sequence[Requirements], row: dict) -> list[dict]:
-    """Pass / fail of every requirement that applies to one case (for --case)."""
+    """Pass / fail of every requirement that applies to one case (for --case).
+
+    Parameters
+    ----------
+    req_sets : sequence of Requirements
+    row : dict
+
+    Returns
+    -------
+    list of dict
+        id, index, value, sense, threshold, margin (the index's unit) and verdict.
+    """
     out = []
     for rs in req_sets:
         for req in rs.requirement:
@@ -154,7 +224,18 @@ def _stats(vals: np.ndarray) -> dict:
 
 
 def index_statistics(rows: Sequence[dict], keys: Sequence[str] = INDEX_KEYS) -> dict:
-    """Per index: statistics over all cases and per controller."""
+    """Per index: statistics over all cases and per controller.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+    keys : sequence of str
+
+    Returns
+    -------
+    dict
+        Index -> n, n_nan, min, max, mean, std, p05, p50, p95 (the index's unit) and ``by_controller``.
+    """
     ctrls = sorted({str(r["controller"]) for r in rows})
     out = {}
     for k in keys:

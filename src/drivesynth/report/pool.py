@@ -1,0 +1,57 @@
+"""The process pool that draws the report's figures, or the stand-in that draws them at once.
+
+The pool forks (its workers start warm: they inherit the compiled simulator, matplotlib and whatever the
+parent has loaded), and every task is a module-level function of explicit, picklable arguments: nothing a
+task needs is passed through module state.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+
+from drivesynth.base.parallel import default_workers, start_method
+from drivesynth.report.plots import pyplot
+
+__all__ = ["Done", "fork_pool", "submitter"]
+
+
+class Done:
+    """A finished "future": the value of a task run at once, without a pool."""
+
+    def __init__(self, value):
+        self._v = value
+
+    def result(self):
+        """The task's value."""
+        return self._v
+
+
+def fork_pool(workers: int | None, n_tasks: int) -> ProcessPoolExecutor | None:
+    """A fork-based process pool for the figures, or None.
+
+    Parameters
+    ----------
+    workers : int or None
+        Processes (None: all cores).
+    n_tasks : int
+        Tasks to come (no more workers than tasks).
+
+    Returns
+    -------
+    ProcessPoolExecutor or None
+        None for one worker, one task, or no safe fork (not available, or other threads alive in this
+        process: the sweep's own rule).
+    """
+    n = min(default_workers() if workers is None else int(workers), n_tasks)
+    if n <= 1 or start_method() != "fork":
+        return None
+    pyplot()          # imported once here: the forked workers inherit it
+    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
+
+
+def submitter(pool):
+    """``submit(fn, *args)`` -> an object with ``.result()``: on the pool, or called at once without one."""
+    if pool is None:
+        return lambda fn, *a: Done(fn(*a))
+    return pool.submit
