@@ -55,10 +55,10 @@ def main(argv=None):
     ap.add_argument("--no-default", action="store_true", help="skip the default-campaign run")
     a = ap.parse_args(argv)
 
+    from drivesynth.base.parallel import default_workers
     from drivesynth.spec.campaign import Campaign
     from drivesynth.verify.cases import Context, expand, run_case
     from drivesynth.verify.run import rows_to_csv
-    from drivesynth.base.parallel import default_workers
     from drivesynth.verify.sweep import run_cases, warm_dask
 
     workers = a.workers or default_workers()

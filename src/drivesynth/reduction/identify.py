@@ -38,6 +38,11 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 
 from drivesynth.base.errors import InputError
+from drivesynth.models.detailed.crankshaft import t_fric
+from drivesynth.models.detailed.params import build_params, overall_ratios
+from drivesynth.models.reduced.reduction import DampingFit
+from drivesynth.sim.simulate import simulate
+from drivesynth.spec import Scenario
 
 T_STEP = 0.3          # s: time of the torque step
 WINDOW = 2.0          # s: response window after the step
@@ -49,9 +54,6 @@ T_ENGINE = 110.0
 
 
 def operating_point(veh, gear: int) -> dict:
-    from drivesynth.models.detailed.crankshaft import t_fric
-    from drivesynth.models.detailed.params import build_params, overall_ratios
-
     P = build_params(veh)
     r = float(overall_ratios(veh)[gear + 1])
     e = veh.engine
@@ -63,8 +65,6 @@ def operating_point(veh, gear: int) -> dict:
 
 
 def step_scenario(veh, op: dict, with_step: bool):
-    from drivesynth.spec import Scenario
-
     te1 = op["T_e0"] + (op["dT_e"] if with_step else 0.0)
     d = {"scenario": {"name": f"Hm_ident_gear_{op['gear']}", "description": "torque step for the b_i fit",
                       "duration": T_STEP + WINDOW, "dt": 0.01, "output_dt": OUT_DT},
@@ -77,8 +77,6 @@ def step_scenario(veh, op: dict, with_step: bool):
 
 def hm_step_response(veh, gear: int) -> dict:
     """H_M's small-signal step response in ``gear`` (difference of two runs), see the module docstring."""
-    from drivesynth.sim.simulate import simulate
-
     op = operating_point(veh, gear)
     base = simulate(veh, step_scenario(veh, op, False))
     step = simulate(veh, step_scenario(veh, op, True))
@@ -132,8 +130,6 @@ def linear_step_response(A, B, t, du) -> np.ndarray:
 
 def identify_damping(veh, rm, gear: int, method: str = "lsq"):
     """(DampingFit, b_i) for ``gear`` of the reduced model ``rm`` (k_i already set)."""
-    from drivesynth.models.reduced.reduction import DampingFit
-
     hm = hm_step_response(veh, gear)
     t, ye, yv = hm["t"], hm["d_omega_e"], hm["d_omega_v"]
     op = hm["op"]
