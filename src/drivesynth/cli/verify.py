@@ -31,6 +31,13 @@ def _fmt(v, nd=4):
     return str(v)
 
 
+def _pct(p) -> str:
+    """A probability as a percentage for the console ("-" for none)."""
+    if p is None:
+        return "-"
+    return f"{100 * p:.3g} %"
+
+
 def cmd_verify(args) -> int:
     from drivesynth.verify.run import as_campaign, to_json, verify_campaign
 
@@ -70,12 +77,23 @@ def cmd_verify(args) -> int:
     if bad:
         print("  simulation status: " + ", ".join(f"{k}: {n}" for k, n in sorted(s["simulation"]["status"].items())))
     w = max((len(r["id"]) for r in v.verdicts), default=10)
-    print(f"  {'requirement':<{w}}  verdict   cases  failed  {'worst':>10}  {'limit':>10}  margin    worst case")
+    conf = s.get("evidence", {}).get("confidence", 0.95)
+    print(f"  {'requirement':<{w}}  verdict   cases  failed  {'worst':>10}  {'limit':>10}  margin    "
+          f"P(viol) <=  worst case")
     for r in v.verdicts:
         lim = f"{'<=' if r['sense'] == 'max' else '>='} {_fmt(r['threshold'])}"
         wc = r["worst_case"]["case_id"] if r["worst_case"] else "-"
+        pv = _pct(r.get("p_violation_upper"))
         print(f"  {r['id']:<{w}}  {r['verdict']:<8}  {r['n_cases']:>5}  {r['n_failed']:>6}  "
-              f"{_fmt(r['worst_value']):>10}  {lim:>10}  {_fmt(r['margin']):<8}  {wc}")
+              f"{_fmt(r['worst_value']):>10}  {lim:>10}  {_fmt(r['margin']):<8}  {pv:>10}  {wc}")
+    print(f"  (P(viol) <=: the {100 * conf:g} % Clopper-Pearson upper bound on the probability that a case\n"
+          "   drawn as the campaign draws them violates the requirement)")
+    ops = s.get("evidence", {}).get("operating_points")
+    if ops and ops["n_thin"]:
+        few = ops["points"][0]
+        print(f"  {ops['n_thin']} of {ops['n_points']} operating points have fewer than {ops['min_draws']} draws, "
+              f"too few to bound a violation probability below 5 % (fewest: {few['controller']} on "
+              f"{few['scenario']}, gear {few['gear']}, {_fmt(few['speed_kmh'])} km/h, {few['draws']} draws)")
     byc = s.get("by_controller") or {}
     if len(byc) > 1:
         parts = []

@@ -136,10 +136,13 @@ def section_requirements(summary) -> str:
            '<p class="explain">One row per requirement. <b>limit</b>: the index must stay below (&le;) or above '
            "(&ge;) this value in every case the requirement applies to (scenario classes, controllers). "
            "<b>worst</b>: the worst value over those cases; <b>margin</b>: how far the worst case is from the "
-           "limit (positive = passes). The worst case links to its re-simulated traces below; the command "
-           "replays it alone.</p>",
+           "limit (positive = passes). <b>P(violation) &le;</b>: how sure the verdict is: the 95 % "
+           "Clopper-Pearson upper bound on the probability that a case drawn as the campaign draws them "
+           "violates the requirement (100 clean cases bound it at 2.95 %). The worst case links to its "
+           "re-simulated traces below; the command replays it alone.</p>",
            "<table><tr><th>requirement</th><th>what</th><th>index</th><th>applies to</th><th>verdict</th>"
-           "<th>cases</th><th>failed</th><th>worst</th><th>limit</th><th>margin</th><th>worst case</th></tr>"]
+           "<th>cases</th><th>failed</th><th>worst</th><th>limit</th><th>margin</th><th>P(violation) &le;</th>"
+           "<th>worst case</th></tr>"]
     for r in summary.get("requirements", []):
         lim = f"{'&le;' if r['sense'] == 'max' else '&ge;'} {fmt(r['threshold'])}"
         wc = r.get("worst_case")
@@ -151,10 +154,32 @@ def section_requirements(summary) -> str:
                    f"<td><code>{esc(r['index'])}</code></td><td>{esc(cls)}; {esc(ctl)}</td>"
                    f'<td class="{esc(r["verdict"])}">{esc(r["verdict"])}</td><td class="num">{r["n_cases"]}</td>'
                    f'<td class="num">{r["n_failed"]}</td><td class="num">{fmt(r.get("worst_value"))}</td>'
-                   f'<td class="num">{lim}</td><td class="num">{fmt(r.get("margin"))}</td><td>{wcs}</td></tr>')
+                   f'<td class="num">{lim}</td><td class="num">{fmt(r.get("margin"))}</td>'
+                   f'<td class="num">{_percent(r.get("p_violation_upper"))}</td><td>{wcs}</td></tr>')
     out.append("</table>")
+    out.append(_thin_points(summary))
     out.append(controller_matrix(summary))
     return "\n".join(out)
+
+
+def _percent(p) -> str:
+    """A probability as a percentage ("–" for none)."""
+    return "–" if p is None else f"{100 * p:.3g} %"
+
+
+def _thin_points(summary) -> str:
+    """A note on the operating points with too few draws for a bound below 5 % ("" when none)."""
+    ops = (summary.get("evidence") or {}).get("operating_points")
+    if not ops or not ops["n_thin"]:
+        return ""
+    rows = "".join(f"<tr><td>{esc(p['controller'])}</td><td>{esc(p['scenario'])}</td><td>{esc(p['gear'])}</td>"
+                   f'<td class="num">{fmt(p["speed_kmh"])}</td><td class="num">{p["draws"]}</td></tr>'
+                   for p in ops["points"][:20])
+    more = f"<p class=\"small\">(and {ops['n_thin'] - 20} more)</p>" if ops["n_thin"] > 20 else ""
+    return (f'<p class="small">{ops["n_thin"]} of {ops["n_points"]} operating points have fewer than '
+            f"{ops['min_draws']} draws: too few for any verdict there to bound the violation probability below "
+            "5 % even with no failure. The fewest:</p><table><tr><th>controller</th><th>scenario</th><th>gear</th>"
+            f"<th>speed [km/h]</th><th>draws</th></tr>{rows}</table>{more}")
 
 
 def controller_matrix(summary) -> str:

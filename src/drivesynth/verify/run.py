@@ -43,6 +43,7 @@ from drivesynth.verify.cases import (
     Context,
     expand,
 )
+from drivesynth.verify.confidence import CONFIDENCE, thin_operating_points
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS
 from drivesynth.verify.sweep import run_cases
 from drivesynth.verify.verdicts import check_requirements, evaluate_all, index_statistics
@@ -315,7 +316,9 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     Returns
     -------
     dict
-        Campaign identity and hashes, verdicts, simulation status counts, index statistics, the run's timing.
+        Campaign identity and hashes, verdicts (each with its Clopper-Pearson bound), simulation status
+        counts, the operating points with fewer draws than a bound below 5 % needs, index statistics, the
+        run's timing.
     """
     statuses: dict[str, int] = {}
     for r in rows:
@@ -335,6 +338,7 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
         "n_failed": n_fail,
         "requirements": verdicts,
         "simulation": {"status": statuses},
+        "evidence": {"confidence": CONFIDENCE, "operating_points": thin_operating_points(rows)},
         "indices": index_statistics(rows, INDEX_KEYS),
         "run": {"wall_s": wall, "scenarios_per_s": len(rows) / wall if wall > 0 else None,
                 "workers": workers if workers is not None else (None if scheduler else default_workers()),

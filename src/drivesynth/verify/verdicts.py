@@ -7,6 +7,8 @@ requirement's ``nan`` setting; a failing NaN is worse than any number (its
 margin is reported as null).  The verdict is ``pass`` when every case it
 applies to passes, ``fail`` otherwise, ``no_cases`` when it applies to none
 (which is not a failure).  The relative margin is margin / |threshold|.
+``p_violation_upper`` is the 95 % Clopper-Pearson upper bound on the probability that a case drawn as
+the campaign draws them violates the requirement (:mod:`drivesynth.verify.confidence`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from drivesynth.spec.requirements import Requirement, Requirements
 from drivesynth.verify.cases import INDEX_KEYS, PARAM_PREFIX, PER_EVENT_KEYS
+from drivesynth.verify.confidence import clopper_pearson_upper
 
 _EVENT_COL = re.compile(r"^e([1-9][0-9]*)\.(.+)$")
 
@@ -121,6 +124,7 @@ def evaluate(req: Requirement, rows: Sequence[dict], campaign_ref: str | None = 
         "controllers": req.controllers if isinstance(req.controllers, str) else list(req.controllers),
         "nan": req.nan, "rationale": req.rationale, "n_cases": len(sel), "n_failed": 0, "n_nan": 0,
         "verdict": "no_cases", "margin": None, "relative_margin": None, "worst_value": None, "worst_case": None,
+        "p_violation_upper": None,
     }
     if not sel:
         return out
@@ -145,6 +149,7 @@ def evaluate(req: Requirement, rows: Sequence[dict], campaign_ref: str | None = 
             worst_key, worst_row = key, r
     out["n_failed"] = nfail
     out["n_nan"] = nnan
+    out["p_violation_upper"] = clopper_pearson_upper(nfail, len(sel))
     out["verdict"] = "fail" if nfail else "pass"
     if worst_row is None:          # every value NaN and NaN passes
         return out
