@@ -169,3 +169,125 @@ def test_committed_baseline_is_the_ci_campaign():
     s = load_summary(ROOT / "verification" / "baselines" / "ci.json")
     assert s["campaign"]["name"] == "ci"
     assert s["verdict"] == "pass"
+
+
+def _edited(tmp_path, edit, text=None):
+    """The CI baseline and a copy changed by ``edit`` (a function of the summary dict), as two files."""
+    b, c = _synthetic(tmp_path)
+    s = json.loads(c.read_text())
+    edit(s)
+    c.write_text(text(s) if text else json.dumps(s))
+    return b, c
+
+
+def _one_error_line(capsys):
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1, cap.err
+    assert "fix:" in err[0]
+    return err[0]
+
+
+def test_empty_summary_is_refused(tmp_path, capsys):
+    b, c = _edited(tmp_path, lambda s: s.update(requirements=[], indices={}))
+    assert main(["regress", str(b), str(c)]) == 2
+    line = _one_error_line(capsys)
+    assert "lacks 60 figure(s)" in line and "requirement sim_ok" in line and "--allow-removed" in line
+
+
+def test_dropped_requirement_is_refused(tmp_path, capsys):
+    b, c = _edited(tmp_path, lambda s: s["requirements"].pop(3))
+    assert main(["regress", str(b), str(c)]) == 2
+    line = _one_error_line(capsys)
+    assert "lacks 1 figure(s)" in line and "requirement shuffle_first_pp" in line
+
+
+def test_dropped_index_and_controller_are_refused(tmp_path, capsys):
+    b, c = _edited(tmp_path, lambda s: s["indices"].pop("peak_jerk"))
+    assert main(["regress", str(b), str(c)]) == 2
+    assert "index peak_jerk" in _one_error_line(capsys)
+    b, c = _edited(tmp_path, lambda s: s["indices"]["rise_time"]["by_controller"].pop("mpc"))
+    assert main(["regress", str(b), str(c)]) == 2
+    assert "index rise_time of controller mpc" in _one_error_line(capsys)
+
+
+def test_allow_removed_lists_them(tmp_path, capsys):
+    b, c = _edited(tmp_path, lambda s: s.update(requirements=[], indices={}))
+    assert main(["regress", str(b), str(c), "--allow-removed"]) == 0
+    out = capsys.readouterr().out
+    assert "60 removed" in out and "PASS" in out
+    b, c = _edited(tmp_path, lambda s: s["requirements"].pop(3))
+    assert main(["regress", str(b), str(c), "--allow-removed"]) == 0
+    out = capsys.readouterr().out
+    assert any("shuffle_first_pp" in ln and ln.strip().startswith("removed") for ln in out.splitlines())
+
+
+def test_missing_worst_values_are_regressions(tmp_path, capsys):
+    b, c = _edited(tmp_path, lambda s: [r.pop("worst_value") for r in s["requirements"]])
+    assert main(["regress", str(b), str(c)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL: 18 regressed" in out and "shuffle_first_pp" in out.splitlines()[-1]
+
+
+def test_null_and_non_finite_current_values_are_regressions(tmp_path, capsys):
+    def null(s):
+        s["requirements"][5]["worst_value"] = None
+    b, c = _edited(tmp_path, null)
+    assert main(["regress", str(b), str(c)]) == 1
+    assert "regressed: peak_jerk" in capsys.readouterr().out
+    for value in (float("nan"), float("inf")):
+        def bad(s, value=value):
+            s["indices"]["first_shuffle_pp"]["by_controller"]["damper"]["p95"] = value
+        b, c = _edited(tmp_path, bad)
+        assert main(["regress", str(b), str(c)]) == 1
+        out = capsys.readouterr().out
+        assert out.splitlines()[-1].startswith("FAIL: 1 regressed") and "first_shuffle_pp" in out.splitlines()[-1]
+    # an index with no direction too: a vanished figure is never within tolerance
+    b, c = _edited(tmp_path, lambda s: s["indices"]["shuffle_frequency_hz"].update(mean=None))
+    assert main(["regress", str(b), str(c)]) == 1
+    assert "shuffle_frequency_hz" in capsys.readouterr().out.splitlines()[-1]
+
+
+def test_non_finite_baseline_is_bad_input(tmp_path, capsys):
+    b, c = _synthetic(tmp_path)
+    b.write_text(b.read_text().replace("null", "NaN"))
+    assert main(["regress", str(b), str(c)]) == 2
+    line = _one_error_line(capsys)
+    assert str(b) in line and "indices.response_delay.by_controller.launch.min is nan in the baseline" in line
+    b, c = _synthetic(tmp_path)
+    s = json.loads(b.read_text())
+    s["requirements"][2]["worst_value"] = float("inf")
+    b.write_text(json.dumps(s))
+    assert main(["regress", str(b), str(c)]) == 2
+    assert "requirements[2].worst_value is inf in the baseline" in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize("edit,path", [
+    (lambda s: s.update(requirements="sim_ok"), "requirements is str, expected a list"),
+    (lambda s: s["requirements"].__setitem__(2, 5), "requirements[2] is int, expected an object"),
+    (lambda s: s["requirements"][4].pop("id"), "requirements[4].id is null"),
+    (lambda s: s["requirements"][4].update(worst_value="0.2"), "requirements[4].worst_value is str"),
+    (lambda s: s.update(indices=[]), "indices is list, expected an object"),
+    (lambda s: s["indices"].update(peak_jerk=3), "indices.peak_jerk is int"),
+    (lambda s: s["indices"]["peak_jerk"].update(max="big"), 'indices.peak_jerk.max is str "big"'),
+    (lambda s: s["indices"]["peak_jerk"]["by_controller"]["lqr"].update(p95="x"),
+     "indices.peak_jerk.by_controller.lqr.p95 is str"),
+    (lambda s: s["indices"]["peak_jerk"].update(by_controller="lqr"), "indices.peak_jerk.by_controller is str"),
+    (lambda s: s["simulation"]["status"].update(ok="78"), "simulation.status.ok is"),
+])
+def test_malformed_summary_names_the_json_path(tmp_path, capsys, edit, path):
+    b, c = _edited(tmp_path, edit)
+    assert main(["regress", str(b), str(c)]) == 2
+    line = _one_error_line(capsys)
+    assert str(c) in line and path in line
+    # the baseline is checked the same way
+    assert main(["regress", str(c), str(b)]) == 2
+    assert path in _one_error_line(capsys)
+
+
+def test_fresh_ci_shape_still_passes(tmp_path, capsys):
+    # a current summary with the baseline's own nulls (no value measured, e.g. response delay of a launch)
+    b, c = _synthetic(tmp_path)
+    assert "null" in c.read_text()
+    assert main(["regress", str(b), str(c)]) == 0
+    assert "PASS: 0 regressed" in capsys.readouterr().out

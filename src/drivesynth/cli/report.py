@@ -1,6 +1,6 @@
 """The ``regress`` and ``report`` verbs.
 
-    drivesynth regress BASELINE CURRENT [--rtol R] [--atol A] [--all]
+    drivesynth regress BASELINE CURRENT [--rtol R] [--atol A] [--all] [--allow-removed]
     drivesynth report DIR [--campaign CAMPAIGN] [--no-compare] [--workers N]
 
 Exit status: regress 0 no regression, 1 a regression, 2 bad input;
@@ -15,7 +15,8 @@ from drivesynth.base.errors import InputError
 def cmd_regress(args) -> int:
     from drivesynth.report.regress import regress
 
-    return regress(args.baseline, args.current, rtol=args.rtol, atol=args.atol, show_all=args.all)
+    return regress(args.baseline, args.current, rtol=args.rtol, atol=args.atol, show_all=args.all,
+                   allow_removed=args.allow_removed)
 
 
 def cmd_report(args) -> int:
@@ -44,6 +45,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--atol", type=float, metavar="A",
                    help="absolute tolerance for every index (default: a per-index floor in the index's unit)")
     s.add_argument("--all", action="store_true", help="list unchanged figures too")
+    s.add_argument("--allow-removed", action="store_true",
+                   help="list requirements, indices and controllers CURRENT lacks as removed instead of failing "
+                   "with exit 2")
     s.set_defaults(func=cmd_regress)
 
     s = sub.add_parser("report", help="write DIR/index.html: a self-contained verification report",

@@ -24,6 +24,14 @@ than the tolerance is a regression, one in the good direction an
 improvement, one of an index without a direction a change (listed, never
 a failure), anything else is within tolerance.
 
+A figure the baseline has as a number but the current summary has as null,
+leaves out, or gives as NaN / infinity is a regression (never within
+tolerance).  A requirement, an index or an index's controller that the
+baseline has and the current summary lacks is bad input (exit 2) unless
+``--allow-removed`` is given (then it is listed as removed).  A malformed
+summary (a section of the wrong type, a string where a number belongs, a
+non-finite number in the baseline) is bad input naming its JSON path.
+
 Ignored: the ``run`` section (wall time, cases/s, workers), file paths, and
 which case is the worst (reported only).  Exit status: 0 no regression,
 1 a regression, 2 bad input (one line naming the problem and the fix).
@@ -142,10 +150,96 @@ def _num(x):
     return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else None
 
 
+_FIX = "fix: give the summary.json written by drivesynth verify"
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_value(x, where: str, path, baseline: bool) -> None:
+    """A compared figure: a number or null; in the baseline a finite one."""
+    if x is None:
+        return
+    if not _is_num(x):
+        raise InputError(f"{path}: {where} is {type(x).__name__} {json.dumps(x)[:40]}, expected a number or "
+                         f"null; {_FIX}")
+    if baseline and not math.isfinite(x):
+        raise InputError(f"{path}: {where} is {x} in the baseline, expected a finite number or null; fix: "
+                         "regenerate the baseline with drivesynth verify (it writes null for a missing value)")
+
+
+def _check_object(x, where: str, path, what: str = "an object") -> None:
+    if not isinstance(x, dict):
+        raise InputError(f"{path}: {where} is {type(x).__name__}, expected {what}; {_FIX}")
+
+
+def _check_stats(stats, where: str, path, baseline: bool) -> None:
+    _check_object(stats, where, path, "an object of statistics")
+    for s, v in stats.items():
+        if s != "by_controller":
+            _check_value(v, f"{where}.{s}", path, baseline)
+
+
+def validate_summary(s: dict, path, baseline: bool = False) -> None:
+    """Check the types of the compared sections of a summary (after :func:`load_summary`).
+
+    Parameters
+    ----------
+    s : dict
+        The summary.
+    path : path
+        Its file (for the messages).
+    baseline : bool
+        The summary is the baseline: its numbers must also be finite.
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        One line naming the JSON path of the first malformed entry and the fix.
+    """
+    reqs = s["requirements"]
+    if not isinstance(reqs, list):
+        raise InputError(f"{path}: requirements is {type(reqs).__name__}, expected a list of objects; {_FIX}")
+    seen: dict = {}
+    for i, r in enumerate(reqs):
+        w = f"requirements[{i}]"
+        _check_object(r, w, path)
+        rid = r.get("id")
+        if not isinstance(rid, str) or not rid:
+            raise InputError(f"{path}: {w}.id is {json.dumps(rid)[:40]}, expected a requirement id; {_FIX}")
+        if rid in seen:
+            raise InputError(f"{path}: {w}.id '{rid}' repeats requirements[{seen[rid]}]; {_FIX}")
+        seen[rid] = i
+        for k in ("index", "sense", "verdict"):
+            if r.get(k) is not None and not isinstance(r[k], str):
+                raise InputError(f"{path}: {w}.{k} is {type(r[k]).__name__}, expected a string; {_FIX}")
+        if r.get("worst_case") is not None:
+            _check_object(r["worst_case"], f"{w}.worst_case", path)
+        _check_value(r.get("worst_value"), f"{w}.worst_value", path, baseline)
+    _check_object(s["indices"], "indices", path)
+    for k, st in s["indices"].items():
+        _check_stats(st, f"indices.{k}", path, baseline)
+        bc = st.get("by_controller", {})
+        _check_object(bc, f"indices.{k}.by_controller", path)
+        for c, v in bc.items():
+            _check_stats(v, f"indices.{k}.by_controller.{c}", path, baseline)
+    sim = s.get("simulation", {})
+    _check_object(sim, "simulation", path)
+    _check_object(sim.get("status", {}), "simulation.status", path)
+    for k, v in sim.get("status", {}).items():
+        w = f"simulation.status.{k}"
+        if not _is_num(v) or not math.isfinite(v):
+            raise InputError(f"{path}: {w} is {json.dumps(v)[:40]}, expected a count of cases; {_FIX}")
+
+
 def _judge(b, c, direction: int, rtol: float, atol: float) -> tuple[str, float]:
     tol = atol + rtol * abs(b) if b is not None else atol
+    if b is not None and (c is None or not math.isfinite(c)):
+        # the baseline measured it, the current summary does not: never within tolerance
+        return "regressed", tol
     if b is None or c is None:
-        # a value that appeared or vanished (NaN: e.g. no shuffle left to measure a damping ratio on) is
+        # a value that appeared (NaN in the baseline: e.g. no shuffle left to measure a damping ratio on) is
         # listed as a change but not judged: the requirements' own NaN rules judge it
         return "within tolerance", tol
     d = c - b
@@ -303,8 +397,32 @@ def format_table(changes: list[Change], show_all: bool = False) -> str:
     return "\n".join(lines)
 
 
+def removed_message(changes: list[Change], cpath, bpath) -> str | None:
+    """The one-line error for figures the baseline has and the current summary lacks (None when there are none).
+
+    Parameters
+    ----------
+    changes : list of Change
+        From :func:`compare_summaries`.
+    cpath, bpath : path
+        The current summary and the baseline (for the message).
+
+    Returns
+    -------
+    str or None
+    """
+    gone = [c for c in changes if c.status == "removed"]
+    if not gone:
+        return None
+    names = [f"requirement {c.name}" if c.kind == "requirement" else
+             (f"index {c.name}" if c.where == "all" else f"index {c.name} of controller {c.where}") for c in gone]
+    shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+    return (f"{cpath}: lacks {len(names)} figure(s) the baseline {bpath} has ({shown}); fix: run the same "
+            "campaign for the current summary, or give --allow-removed if they were dropped on purpose")
+
+
 def regress(baseline_path, current_path, rtol: float | None = None, atol: float | None = None,
-            show_all: bool = False, out=print) -> int:
+            show_all: bool = False, out=print, allow_removed: bool = False) -> int:
     """Compare two summaries, print the table and the verdict.
 
     Parameters
@@ -317,6 +435,9 @@ def regress(baseline_path, current_path, rtol: float | None = None, atol: float 
         List unchanged figures too.
     out : callable
         Where the lines go (default ``print``).
+    allow_removed : bool
+        List requirements, indices and controllers the current summary lacks as removed instead of refusing
+        the comparison.
 
     Returns
     -------
@@ -326,15 +447,21 @@ def regress(baseline_path, current_path, rtol: float | None = None, atol: float 
     Raises
     ------
     drivesynth.base.errors.InputError
-        For a bad tolerance or a file that is not a summary.
+        For a bad tolerance, a file that is not a well-formed summary, or (without ``allow_removed``) a
+        current summary that lacks what the baseline has.
     """
     for name, v in (("--rtol", rtol), ("--atol", atol)):
         if v is not None and (not math.isfinite(v) or v < 0):
             raise InputError(f"{name} {v}: must be a finite number >= 0; fix: e.g. {name} 0.02")
     b = load_summary(baseline_path)
     c = load_summary(current_path)
+    validate_summary(b, baseline_path, baseline=True)
+    validate_summary(c, current_path)
     notes = check_same_campaign(b, c, baseline_path, current_path)
     changes = compare_summaries(b, c, rtol, atol)
+    msg = removed_message(changes, current_path, baseline_path)
+    if msg and not allow_removed:
+        raise InputError(msg)
     n = {s: sum(1 for x in changes if x.status == s) for s in STATUS_ORDER}
     out(f"regress: campaign {c['campaign']['name']}, {current_path} against baseline {baseline_path} "
         f"(rtol {RTOL if rtol is None else rtol:g}, atol {'per index' if atol is None else f'{atol:g}'})")
@@ -358,4 +485,4 @@ def regress(baseline_path, current_path, rtol: float | None = None, atol: float 
 
 
 __all__ = ["ATOL", "DIRECTIONS", "RTOL", "Change", "compare_summaries", "directions", "format_table",
-           "load_summary", "regress"]
+           "load_summary", "regress", "removed_message", "validate_summary"]
