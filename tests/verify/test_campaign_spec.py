@@ -242,3 +242,66 @@ def test_per_event_and_parameter_columns_are_valid_indices():
 def test_every_shipped_campaign_loads(path):
     cases = expand(load_campaign(path))
     assert cases and len({c.case_id for c in cases}) == len(cases)
+
+
+# --------------------------------------------------------------------------
+# contradictory gain files: refused when the campaign loads, before any case runs
+# --------------------------------------------------------------------------
+
+PLAIN_4 = {"A": [[0.0] * 4 for _ in range(4)], "B": [[0.0] * 3 for _ in range(4)], "C": [[0.0] * 4],
+           "D": [[-4.0, 29.8, 1.0]], "dt": 0.01}
+
+
+def _verify_refuses(tmp_path, capsys, gains, *needles, lead="gains.json: "):
+    """``drivesynth verify`` of SMALL with the damper replaced by ``gains``: exit 2, one line, no output folder."""
+    camp = write(tmp_path, SMALL.replace('damper = { kind = "damper", gain = 4.0 }', 'damper = "gains.json"'))
+    (tmp_path / "gains.json").write_text(gains if isinstance(gains, str) else json.dumps(gains))
+    out = tmp_path / "out"
+    line = _one_line_exit2(capsys, ["verify", str(camp), "--out", str(out), "--workers", "1"],
+                           lead, "controllers.damper", "fix:", *needles)
+    assert not out.exists()
+    return line
+
+
+def test_plain_gain_file_with_u_min_above_u_max_is_refused(tmp_path, capsys):
+    _verify_refuses(tmp_path, capsys, dict(PLAIN_4, u_min=200, u_max=145),
+                    "u_min 200 is not below u_max 145", "u_min < u_max")
+    _verify_refuses(tmp_path, capsys, dict(PLAIN_4, u_min=-60.0, u_max="145"), 'u_max is "145", not a number')
+
+
+def test_plain_gain_file_with_wrong_x0_is_refused(tmp_path, capsys):
+    _verify_refuses(tmp_path, capsys, dict(PLAIN_4, x0=[0.0, 0.0, 0.0]),
+                    "x0 has 3 entries, the controller has 4 states", "give x0 with 4 numbers")
+    _verify_refuses(tmp_path, capsys, dict(PLAIN_4, x0=[[0.0, 1.0], [2.0, 3.0]]), "x0 is not a list of numbers")
+
+
+def test_plain_gain_file_with_good_limits_and_x0_loads(tmp_path):
+    camp = write(tmp_path, SMALL.replace('damper = { kind = "damper", gain = 4.0 }', 'damper = "gains.json"'))
+    (tmp_path / "gains.json").write_text(json.dumps(dict(PLAIN_4, u_min=-60.0, u_max=145.0, x0=[0.0] * 4)))
+    assert load_campaign(camp).gains["damper"]["x0"] == [0.0] * 4
+
+
+def _lqr_design():
+    return json.loads((repo_root() / "controllers" / "gains" / "lqr_default.json").read_text())
+
+
+def test_design_gain_file_with_a_nan_is_refused(tmp_path, capsys):
+    g = _lqr_design()
+    g["gears"]["2"]["controller"]["D"][0][1] = float("nan")
+    line = _verify_refuses(tmp_path, capsys, g, "gear 2 D holds a non-finite number", "fix: re-run the design")
+    assert "has shape" not in line
+    g = _lqr_design()
+    g["passthrough"]["B"][0][0] = float("inf")
+    _verify_refuses(tmp_path, capsys, g, "passthrough.B holds a non-finite number")
+
+
+def test_design_gain_file_with_a_wrong_shape_is_refused(tmp_path, capsys):
+    g = _lqr_design()
+    g["gears"]["3"]["controller"]["D"] = [row[:3] for row in g["gears"]["3"]["controller"]["D"]]
+    _verify_refuses(tmp_path, capsys, g, "gear 3 D has shape [1, 3], expected [1, 4]", "re-run the design")
+
+
+def test_design_gain_file_errors_name_the_file(tmp_path, capsys):
+    g = _lqr_design()
+    g["dt"] = 0
+    _verify_refuses(tmp_path, capsys, g, "gains.json has dt = 0", lead="gains.json")

@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BeforeValidator, Discriminator, Field, Tag, model_validator
 
+from drivesynth.base.errors import SpecError
 from drivesynth.spec.common import Num, SpecModel, Str, _Raw, fmt_value, forbid_unknown, problem, spec_error
 from drivesynth.spec.names import find_file
 from drivesynth.spec.plan import GAINS_FORMAT
@@ -159,7 +160,8 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
     Raises
     ------
     SpecError
-        If the file is missing, not a JSON object, of another format or vehicle, or inconsistent.
+        If the file is missing, not a JSON object, of another format or vehicle, or inconsistent (torque
+        limits, start state, matrix shapes, a non-finite number); one line naming the file and the entry.
     """
     p = find_file(name, base, root)
     if p is None:
@@ -176,6 +178,7 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
                          "write the gain file as a JSON object (a design's output, or A, B, C, D and dt)")
     if "format" in data:
         _check_design_gains(data, p, file, key, name, vehicle)
+        _check_design_numbers(data, name, file, key)
     else:
         missing = [k for k in GAIN_FILE_KEYS if k not in data]
         if missing:
@@ -188,6 +191,7 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
             raise spec_error(file, key, f"gain file {p} has inconsistent matrices ({exc})", name,
                              "A is n x n, B n x 3, C 1 x n, D 1 x 3 (inputs omega_e, omega_vehicle, T_e demand), "
                              "dt > 0, all finite") from None
+        _check_plain_limits(data, name, file, key)
     data = dict(data)
     data["_path"] = str(p)
     return data
@@ -243,3 +247,95 @@ def _check_state_space(data: dict) -> None:
         if not (np.size(w) >= 1 and np.size(w) == np.size(T) and np.all(np.diff(w) > 0)
                 and np.all(np.isfinite(w)) and np.all(np.isfinite(T))):
             raise ValueError("u_max_curve must be [[speeds rad/s, increasing], [torques N m]] of equal length")
+
+
+def _gain_error(name: str, what: str, fix: str, file: str, key: str) -> SpecError:
+    """The one-line error ``<gain file>: <what> (<key> of <campaign>); fix: <fix>``."""
+    return SpecError(" ".join(f"{name}: {what} ({key} of {file}); fix: {fix}".split()))
+
+
+def _check_plain_limits(data: dict, name: str, file: str, key: str) -> None:
+    """A plain gain file's torque limits (u_min < u_max, N m) and start state (one entry per state)."""
+    lim = {}
+    for k, default in (("u_min", -math.inf), ("u_max", math.inf)):
+        v = data.get(k, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+            raise _gain_error(name, f"{k} is {fmt_value(v)}, not a number", f"give {k} as a torque in N m "
+                              "(or leave it out: unbounded)", file, key)
+        lim[k] = v
+    if not lim["u_min"] < lim["u_max"]:
+        raise _gain_error(name, f"u_min {fmt_value(lim['u_min'])} is not below u_max {fmt_value(lim['u_max'])}",
+                          "give the torque limits with u_min < u_max (N m)", file, key)
+    if data.get("x0") is not None:
+        n = np.asarray(data["A"], float).shape[-1] if np.size(data["A"]) else 0
+        try:
+            x0 = np.asarray(data["x0"], float)
+        except (ValueError, TypeError):
+            x0 = None
+        if x0 is None or x0.ndim != 1:
+            raise _gain_error(name, "x0 is not a list of numbers", f"give x0 as {n} numbers, one per controller "
+                              "state (or leave it out: zeros)", file, key)
+        if x0.size != n:
+            raise _gain_error(name, f"x0 has {x0.size} entries, the controller has {n} states",
+                              f"give x0 with {n} numbers, one per controller state (or leave it out: zeros)",
+                              file, key)
+        if not np.all(np.isfinite(x0)):
+            raise _gain_error(name, "x0 holds a non-finite number", "give finite start states", file, key)
+
+
+def _entry_name(path: tuple) -> str:
+    """A gain-file entry as the messages name it: ``gear 2 D`` for ``gears.2.controller.D``."""
+    parts = [str(x) for x in path if not isinstance(x, int)]
+    if len(parts) >= 2 and parts[0] == "gears":
+        rest = parts[2:] if parts[2:3] != ["controller"] else parts[3:]
+        return " ".join([f"gear {parts[1]}", ".".join(rest)]).strip()
+    return ".".join(parts) or "(value)"
+
+
+def _non_finite(v, path: tuple = ()) -> tuple | None:
+    """The path of the first non-finite number in a JSON value, or None."""
+    if isinstance(v, float):
+        return None if math.isfinite(v) else path
+    if isinstance(v, dict):
+        items = v.items()
+    elif isinstance(v, list):
+        items = enumerate(v)
+    else:
+        return None
+    for k, x in items:
+        bad = _non_finite(x, path + (k,))
+        if bad is not None:
+            return bad
+    return None
+
+
+def _state_space_blocks(v, path: tuple = ()):
+    """Every ``{A, B, C, D}`` table in a design's gain file, with its path (a per-gear controller law)."""
+    if isinstance(v, dict):
+        if all(k in v for k in ("A", "B", "C", "D")):
+            yield path, v
+        for k, x in v.items():
+            yield from _state_space_blocks(x, path + (k,))
+
+
+def _check_design_numbers(data: dict, name: str, file: str, key: str) -> None:
+    """A design's gain file: every number finite, every state-space law's matrices of consistent shapes."""
+    bad = _non_finite(data)
+    if bad is not None:
+        raise _gain_error(name, f"{_entry_name(bad)} holds a non-finite number", "re-run the design", file, key)
+    for path, law in _state_space_blocks(data):
+        try:
+            mats = {k: np.asarray(law[k], float) for k in ("A", "B", "C", "D", "E") if k in law}
+        except (ValueError, TypeError):
+            raise _gain_error(name, f"{_entry_name(path + ('A',))}..D are not matrices of numbers",
+                              "re-run the design", file, key) from None
+        A, B = mats["A"], mats["B"]
+        n = A.shape[0] if A.ndim == 2 else -1
+        m = B.shape[1] if B.ndim == 2 else -1
+        q = mats["C"].shape[0] if mats["C"].ndim == 2 else -1
+        want = {"A": (n, n), "B": (n, m), "C": (q, n), "D": (q, m), "E": (n,)}
+        for k, M in mats.items():
+            if min(want[k]) < 0 or M.shape != want[k]:
+                exp = list(want[k]) if min(want[k]) >= 0 else "a matrix"
+                raise _gain_error(name, f"{_entry_name(path + (k,))} has shape {list(M.shape)}, expected {exp} "
+                                  "(A is n x n, B n x m, C q x n, D q x m)", "re-run the design", file, key)

@@ -111,8 +111,10 @@ def _read_gains(data: dict) -> dict:
         src_m = gears[str(g)]["controller"] if str(g) in gears else pt
         for key, shp in shapes.items():
             M = np.asarray(src_m[key], float)
-            if M.shape != shp or not np.all(np.isfinite(M)):
+            if M.shape != shp:
                 raise ValueError(f"gear {g} {key} has shape {M.shape}, expected {shp}")
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"gear {g} {key} holds a non-finite number")
             stacks[key][g + 1] = M
     dt = float(data["dt"])
     u_min, u_max = float(data["u_min"]), float(data["u_max"])
