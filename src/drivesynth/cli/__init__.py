@@ -14,7 +14,7 @@ import argparse
 
 from drivesynth import __version__
 from drivesynth.base.errors import run_cli
-from drivesynth.cli import design, model, report, verify
+from drivesynth.cli import design, falsify, model, report, verify
 
 __all__ = ["build_parser", "main"]
 
@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_parsers(sub)
     design.add_parsers(sub)
     verify.add_parsers(sub)
+    falsify.add_parsers(sub)
     report.add_parsers(sub)
     return p
 
