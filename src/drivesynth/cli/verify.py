@@ -38,6 +38,25 @@ def _pct(p) -> str:
     return f"{100 * p:.3g} %"
 
 
+def _report_writer(workers, timing: dict):
+    """The ``finish`` step of a verification: the report, drawn in the staged folder, naming the final one.
+
+    The report reads summary.json and indices.csv in the staged folder; the output folder is replaced only
+    once index.html is complete.  Its drawing time (s) goes to ``timing["report_s"]``.
+    """
+    def finish(staged, v):
+        import time
+
+        from drivesynth.report.html import write_report
+
+        t0 = time.perf_counter()
+        p = write_report(staged, campaign=v.campaign, workers=workers, shown_as=v.out)
+        timing["report_s"] = time.perf_counter() - t0
+        return [p]
+
+    return finish
+
+
 def cmd_verify(args) -> int:
     from drivesynth.verify.run import as_campaign, to_json, verify_campaign
 
@@ -55,16 +74,11 @@ def cmd_verify(args) -> int:
         from drivesynth.synth.registry import ensure_designs
 
         ensure_designs(campaign_path(None))
-    v = verify_campaign(args.campaign, out=args.out, workers=args.workers, scheduler=args.scheduler)
-    report_s = None
-    if v.out is not None and not getattr(args, "no_report", False):
-        import time
-
-        from drivesynth.report.html import write_report
-
-        t0 = time.perf_counter()
-        v.files.append(write_report(v.out, campaign=v.campaign, workers=args.workers))   # DIR/index.html, atomically
-        report_s = time.perf_counter() - t0
+    timing: dict[str, float] = {}
+    finish = None if getattr(args, "no_report", False) else _report_writer(args.workers, timing)
+    v = verify_campaign(args.campaign, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                        finish=finish)
+    report_s = timing.get("report_s")
     if args.json:
         print(to_json(v.summary), end="")
         return v.exit_code
@@ -213,11 +227,14 @@ def add_parsers(sub) -> None:
     s = sub.add_parser("verify", help="run a verification campaign on H_M and judge its requirements",
                        description="Run a campaign (controllers x scenarios x gears x speeds x parameter spread) on "
                        "the detailed model and judge the requirements. Writes DIR/indices.csv, "
-                       "DIR/summary.json and the report DIR/index.html. Exit 0 all pass, 1 a requirement fails, "
+                       "DIR/summary.json and the report DIR/index.html, all or nothing: an interrupted or failed "
+                       "run leaves DIR as it was. Exit 0 all pass, 1 a requirement fails, "
                        "2 bad input.")
     s.add_argument("campaign", nargs="?", default=None,
                    help="campaign file or name in verification/campaigns (default: default)")
-    s.add_argument("--out", metavar="DIR", help="report folder (default: reports/<campaign name>/)")
+    s.add_argument("--out", metavar="DIR", help="the verification's own folder, replaced as a whole when the run "
+                   "completes (default: reports/<campaign name>/); a folder that is not empty and holds no "
+                   "summary.json is refused")
     s.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
     s.add_argument("--scheduler", metavar="ADDR", help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
     s.add_argument("--case", metavar="ID", help="replay one case alone (case id or index from indices.csv)")

@@ -122,13 +122,17 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
             + "\n".join(parts) + "\n</body></html>\n")
 
 
-def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None) -> Path:
+def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None,
+                 shown_as=None) -> Path:
     """Build the report (:func:`build_report`) and write ``dir_/index.html`` atomically.
 
     Parameters
     ----------
     dir_, campaign, compare_models, workers
         As :func:`build_report` takes them.
+    shown_as : path, optional
+        The folder the page names as its source (default ``dir_``): the final folder when ``dir_`` is a
+        staged folder that will replace it (:func:`drivesynth.base.io.staged_folder`).
 
     Returns
     -------
@@ -144,6 +148,8 @@ def write_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     if not dir_.is_dir():
         raise InputError(f"{dir_}: not a folder; fix: give the --out folder of drivesynth verify")
     text = build_report(dir_, campaign, compare_models, workers)
+    if shown_as is not None:
+        text = text.replace(esc(dir_), esc(Path(shown_as)))
     p = dir_ / "index.html"
     atomic_write_text(p, text)
     return p

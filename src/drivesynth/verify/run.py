@@ -10,23 +10,32 @@ bit-identical for the same campaign whether it ran serially, on a process
 pool or on Dask.  ``summary.json`` has the verdict of every requirement
 (margin, worst case with its seed, parameters and the command that replays
 it), statistics of every index, and a ``run`` section with the timing (the
-only part that differs between runs).  Both are written atomically
-(temporary file, then rename).
+only part that differs between runs).
+
+The output folder is the verification's own: the results (and, through
+``finish``, the report) are written into a fresh hidden folder beside it
+(:func:`drivesynth.base.io.staged_folder`), which replaces the folder as a
+whole only when everything is complete.  A failed or interrupted run leaves
+the previous folder exactly as it was.  A folder that is not empty and holds
+no summary.json is not a verification's, and is refused before any work.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from drivesynth.base.errors import InputError
-from drivesynth.base.io import atomic_write_text
+from drivesynth.base.interrupt import Interrupted
+from drivesynth.base.io import atomic_write_text, staged_folder
 from drivesynth.base.parallel import default_workers
 from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
 from drivesynth.spec.common import repo_root
@@ -201,21 +210,66 @@ def default_out(campaign: Campaign) -> Path:
     return root / "reports" / campaign.name
 
 
-def _prepare_out(out) -> Path:
+def check_out(out) -> Path:
+    """Check the output folder before any work: creatable, and a verification's own (nothing is created).
+
+    Parameters
+    ----------
+    out : path
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    drivesynth.base.errors.InputError
+        When ``out`` is a file, a folder that is not empty and has no summary.json (not a verification's
+        folder, so not replaced), or cannot be created.
+    """
     p = Path(out)
     if p.exists() and not p.is_dir():
         raise InputError(f"--out {p}: exists and is not a folder; fix: give a folder for indices.csv and summary.json")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {p}: cannot create the folder ({exc.strerror or exc}); fix: choose a writable "
-                         "folder") from None
+    if p.is_dir() and not (p / "summary.json").is_file() and any(p.iterdir()):
+        raise InputError(f"--out {p}: not empty and holds no summary.json, so not a verification's folder (it "
+                         "would be replaced as a whole); fix: give a new or empty folder, or an earlier --out")
+    anc = p.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir() or not os.access(anc, os.W_OK | os.X_OK):
+        raise InputError(f"--out {p}: cannot create the folder ({anc} is not a writable folder); fix: choose a "
+                         "writable folder")
     return p
+
+
+def _write(v: Verification, out_dir: Path, finish) -> list[Path]:
+    """Write the results into a staged folder, then swap it in for ``out_dir`` (see the module docstring)."""
+    st = None
+    try:
+        with staged_folder(out_dir) as st:
+            written = [atomic_write_text(st.path / "indices.csv", rows_to_csv(v.rows)),
+                       atomic_write_text(st.path / "summary.json", to_json(v.summary))]
+            if finish is not None:
+                written += list(finish(st.path, v))
+    except Interrupted as e:
+        e.note = (f"results complete in {out_dir}" if st is not None and st.committed
+                  else f"nothing written, {out_dir} is as it was")
+        raise
+    except OSError as exc:
+        if st is not None and exc.errno not in _NO_ROOM:
+            raise
+        raise InputError(f"--out {out_dir}: cannot write the results ({exc.strerror or exc}); nothing written, "
+                         f"{out_dir} is as it was; fix: choose a writable folder with free space") from None
+    return [out_dir / p.name for p in written]
+
+
+_NO_ROOM = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
 
 
 def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=None, workers: int | None = None,
                     scheduler: str | None = None, progress: bool | None = None, client=None,
-                    write: bool = True) -> Verification:
+                    write: bool = True, finish: Callable[[Path, Verification], list[Path]] | None = None
+                    ) -> Verification:
     """Run a campaign and judge it (see the module docstring).
 
     Parameters
@@ -234,6 +288,10 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
         A Dask client to run on.
     write : bool
         False writes nothing.
+    finish : callable, optional
+        ``finish(folder, verification)`` writes more files (the report) into ``folder``, the staged output
+        folder that holds indices.csv and summary.json, and returns their paths; the output folder is
+        replaced only when it returns.
 
     Returns
     -------
@@ -243,11 +301,16 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     reqs = load_campaign_requirements(camp)
     out_dir = None
     if write:
-        out_dir = _prepare_out(out if out is not None else default_out(camp))
-    cases = expand(camp)
-    ctx = Context.of(camp)
-    t0 = time.perf_counter()
-    rows = run_cases(cases, ctx, workers=workers, scheduler=scheduler, progress=progress, client=client)
+        out_dir = check_out(out if out is not None else default_out(camp))
+    try:
+        cases = expand(camp)
+        ctx = Context.of(camp)
+        t0 = time.perf_counter()
+        rows = run_cases(cases, ctx, workers=workers, scheduler=scheduler, progress=progress, client=client)
+    except Interrupted as e:
+        if out_dir is not None:
+            e.note = f"nothing written, {out_dir} is as it was"
+        raise
     wall = time.perf_counter() - t0
     ref = _campaign_ref(camp)
     verdicts = evaluate_all(reqs, rows, ref)
@@ -255,10 +318,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     summary["by_controller"] = controller_verdicts(reqs, rows, ref)
     v = Verification(camp, reqs, rows, verdicts, summary, out_dir, wall)
     if write and out_dir is not None:
-        csv_p, js_p = out_dir / "indices.csv", out_dir / "summary.json"
-        atomic_write_text(csv_p, rows_to_csv(rows))
-        atomic_write_text(js_p, to_json(summary))
-        v.files = [csv_p, js_p]
+        v.files = _write(v, out_dir, finish)
     return v
 
 
@@ -346,5 +406,5 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     }
 
 
-__all__ = ["Verification", "as_campaign", "build_summary", "columns", "controller_verdicts", "default_out",
+__all__ = ["Verification", "as_campaign", "build_summary", "check_out", "columns", "controller_verdicts", "default_out",
            "load_campaign_requirements", "read_indices_csv", "rows_to_csv", "to_json", "verify_campaign"]

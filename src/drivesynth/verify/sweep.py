@@ -18,6 +18,13 @@ ran what or in which order).
 
 A progress bar is drawn on stderr when stderr is a terminal, nothing
 otherwise.
+
+An interruption (:class:`KeyboardInterrupt`, which the CLI raises for SIGINT,
+SIGTERM and SIGHUP) cancels the pending work and ends every worker before it
+propagates: local workers are terminated (killed if they do not end within
+2 s), Dask futures are cancelled.  Local workers ignore SIGINT and SIGHUP
+(their parent ends them) and die with their parent
+(:func:`drivesynth.base.interrupt.watch_parent`).
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivesynth.base.errors import InputError
+from drivesynth.base.interrupt import worker_signals
 from drivesynth.base.parallel import default_workers, start_method
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
@@ -56,7 +64,25 @@ def run_chunk(cases: list[Case], ctx: Context | None = None) -> list[dict]:
 
 def _init_worker(ctx: Context) -> None:
     global _WORKER_CTX
+    worker_signals()
     _WORKER_CTX = ctx
+
+
+def _end_pool(ex: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
+    """Cancel the pool's pending work and end its workers now (terminate, then kill after ``grace_s``)."""
+    # the executor's own record of its worker processes (a private attribute of the standard library: there
+    # is no public way to end a pool's workers without waiting for their running tasks)
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
 
 
 class Progress:
@@ -132,12 +158,17 @@ def _run_local(cases: list[Case], ctx: Context, workers: int, bar: Progress) -> 
     rest = cases[1:]
     mp = multiprocessing.get_context(start_method())
     size = _chunk_size(len(rest), workers)
-    with ProcessPoolExecutor(max_workers=min(workers, len(rest)), mp_context=mp, initializer=_init_worker,
-                             initargs=(ctx,)) as ex:
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(rest)), mp_context=mp, initializer=_init_worker,
+                             initargs=(ctx,))
+    try:
         futs = {ex.submit(run_chunk, ch): len(ch) for ch in _chunks(rest, size)}
         for f in as_completed(futs):
             rows.extend(f.result())
             bar.update(futs[f])
+    except BaseException:
+        _end_pool(ex)
+        raise
+    ex.shutdown()
     return rows
 
 
@@ -166,10 +197,14 @@ def _run_dask(cases: list[Case], ctx: Context, scheduler: str | None, client, ba
         size = _chunk_size(len(cases), nworkers)
         futs = [client.submit(run_chunk, ch, ctx_f, pure=False) for ch in _chunks(cases, size)]
         rows: list[dict] = []
-        for f in distributed.as_completed(futs):
-            part = f.result()
-            rows.extend(part)
-            bar.update(len(part))
+        try:
+            for f in distributed.as_completed(futs):
+                part = f.result()
+                rows.extend(part)
+                bar.update(len(part))
+        except BaseException:
+            client.cancel(futs + [ctx_f])          # nothing left running on the cluster for this run
+            raise
         return rows
     finally:
         if own:
