@@ -305,3 +305,32 @@ def test_design_gain_file_errors_name_the_file(tmp_path, capsys):
     g = _lqr_design()
     g["dt"] = 0
     _verify_refuses(tmp_path, capsys, g, "gains.json has dt = 0", lead="gains.json")
+
+
+def test_a_campaign_too_large_is_refused_before_any_work(tmp_path, capsys):
+    """A grid product of 10^9 cases is one line and exit 2 at once, not hours of silent expansion."""
+    import drivesynth.verify.cases as C
+    from drivesynth.verify.run import as_campaign
+
+    factors = ", ".join(str(0.9 + 1e-4 * i) for i in range(1000))
+    gaps = ", ".join(str(0.01 + 1e-5 * i) for i in range(1000))
+    text = SMALL.replace('"tire.k_lin" = { factor = [0.8, 1.2] }',
+                         f'"tire.k_lin" = {{ factor = [{factors}] }}\n"semi_axle.alpha_backlash" = [{gaps}]\n'
+                         f'"body.M_v" = [{", ".join(str(1100.0 + 0.1 * i) for i in range(1000))}]')
+    camp_file = write(tmp_path, text)
+    out = tmp_path / "rep"
+    rc = main(["verify", str(camp_file), "--out", str(out), "--workers", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1, err
+    assert "(sweep grid: 1,000,000,000 = " in err[0] and "--max-cases" in err[0]
+    assert not out.exists()
+    # the count is the expansion's own: every shipped campaign counts what it expands to
+    for name in ("ci", "shift_clutch"):
+        camp = as_campaign(name)
+        assert sum(C.count_cases(camp).values()) == len(C.expand(camp))
+    # the cap can be raised, and is checked for sense
+    small = write(tmp_path, SMALL, "small.toml")
+    assert main(["verify", str(small), "--out", str(tmp_path / "s"), "--max-cases", "3", "--no-report"]) == 2
+    assert "more than the cap of 3" in capsys.readouterr().err
+    assert main(["verify", str(small), "--out", str(tmp_path / "s"), "--max-cases", "0"]) == 2
+    assert "--max-cases 0: must be >= 1" in capsys.readouterr().err

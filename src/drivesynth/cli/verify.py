@@ -77,7 +77,7 @@ def cmd_verify(args) -> int:
     timing: dict[str, float] = {}
     finish = None if getattr(args, "no_report", False) else _report_writer(args.workers, timing)
     v = verify_campaign(args.campaign, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                        finish=finish)
+                        finish=finish, max_cases=_max_cases(args))
     report_s = timing.get("report_s")
     if args.json:
         print(to_json(v.summary), end="")
@@ -129,6 +129,18 @@ def cmd_verify(args) -> int:
     return v.exit_code
 
 
+def _max_cases(args) -> int:
+    """The --max-cases cap (InputError below 1), or the default."""
+    from drivesynth.verify.cases import MAX_CASES
+
+    n = getattr(args, "max_cases", None)
+    if n is None:
+        return MAX_CASES
+    if n < 1:
+        raise InputError(f"--max-cases {n}: must be >= 1; fix: give the most cases the campaign may have")
+    return n
+
+
 def _replay(args, camp) -> int:
     from drivesynth.verify.cases import Context, expand, find_case, run_case
     from drivesynth.verify.run import load_campaign_requirements, to_json
@@ -141,7 +153,7 @@ def _replay(args, camp) -> int:
             raise InputError(f"--trace {p}: unknown file type '{p.suffix}'; fix: use .csv or .mat")
         if not p.parent.exists():
             raise InputError(f"--trace {p}: folder {p.parent} does not exist; fix: create it first")
-    case = find_case(expand(camp), args.case)
+    case = find_case(expand(camp, _max_cases(args)), args.case)
     cr = run_case(case, Context.of(camp), keep=True)
     verdicts = case_verdicts(reqs, cr.row)
     ok = all(v["verdict"] == "pass" for v in verdicts)
@@ -241,6 +253,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--trace", metavar="FILE", help="with --case: write the case's trace (.csv or .mat)")
     s.add_argument("--json", action="store_true", help="print summary.json (or the replayed case) on stdout")
     s.add_argument("--no-report", action="store_true", help="do not write DIR/index.html (drivesynth report DIR)")
+    s.add_argument("--max-cases", type=int, metavar="N", default=None,
+                   help="the most cases the campaign may expand to (default 200000; checked before any work)")
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("indices", help="driveability indices of an acceleration trace (CSV)",

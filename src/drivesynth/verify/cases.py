@@ -265,7 +265,60 @@ def modified_scenario(scen: Scenario, gear: int | None, speed: float | None, par
     return Scenario.from_dict(d, source=label)
 
 
-def expand(campaign: Campaign) -> list[Case]:
+#: The most cases a campaign may expand to unless the caller raises it (``drivesynth verify --max-cases``):
+#: at about 50 ms a case, 200 000 cases are some hours on two cores.
+MAX_CASES = 200_000
+
+
+def count_cases(campaign: Campaign) -> dict[str, int]:
+    """How many cases each sweep expands to, without expanding it.
+
+    A sweep's count is scenarios x operating points x grid points (the product of its grid's value
+    counts) x draws x controllers.
+
+    Parameters
+    ----------
+    campaign : Campaign
+
+    Returns
+    -------
+    dict
+        Sweep name -> its case count (an int, however large).
+    """
+    out = {}
+    for sw in campaign.sweep:
+        n_grid = math.prod(len(g.factor) if isinstance(g, Factor) else len(g) for g in sw.grid.values())
+        out[sw.name] = (len(sw.scenarios) * len(sw.operating_points()) * n_grid * int(sw.draws)
+                        * len(sw.controllers))
+    return out
+
+
+def check_case_count(campaign: Campaign, max_cases: int = MAX_CASES) -> int:
+    """The campaign's case count; SpecError (one line) when it exceeds ``max_cases``.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    max_cases : int
+        The cap.
+
+    Returns
+    -------
+    int
+        The total number of cases.
+    """
+    counts = count_cases(campaign)
+    total = sum(counts.values())
+    if total > max_cases:
+        big = max(counts, key=counts.get)
+        raise SpecError(f"{campaign.source}: the campaign expands to {total:,} cases (sweep {big}: "
+                        f"{counts[big]:,} = scenarios x operating points x grid points x draws x controllers), "
+                        f"more than the cap of {max_cases:,}; fix: thin the grids or the draws, or raise the cap "
+                        "with --max-cases")
+    return total
+
+
+def expand(campaign: Campaign, max_cases: int = MAX_CASES) -> list[Case]:
     """All cases of the campaign, in a fixed order (see the module docstring).
 
     Every drawn vehicle is validated here, so that a draw outside a
@@ -282,8 +335,10 @@ def expand(campaign: Campaign) -> list[Case]:
     Raises
     ------
     drivesynth.base.errors.SpecError
-        When a draw lies outside a parameter's valid range.
+        When a draw lies outside a parameter's valid range, or the campaign has more than ``max_cases``
+        cases (:func:`check_case_count`, before anything is drawn).
     """
+    check_case_count(campaign, max_cases)
     cases: list[Case] = []
     veh = campaign.vehicle
     file = campaign.source

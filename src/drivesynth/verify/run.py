@@ -44,12 +44,14 @@ from drivesynth.verify.backlash import BACKLASH_KEYS
 from drivesynth.verify.cases import (
     EVENT_AGG_KEYS,
     INDEX_KEYS,
+    MAX_CASES,
     META_KEYS,
     PARAM_PREFIX,
     PER_EVENT_KEYS,
     SIM_KEYS,
     TRACE_KEYS,
     Context,
+    check_case_count,
     expand,
 )
 from drivesynth.verify.confidence import CONFIDENCE, thin_operating_points
@@ -268,8 +270,8 @@ _NO_ROOM = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
 
 def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=None, workers: int | None = None,
                     scheduler: str | None = None, progress: bool | None = None, client=None,
-                    write: bool = True, finish: Callable[[Path, Verification], list[Path]] | None = None
-                    ) -> Verification:
+                    write: bool = True, finish: Callable[[Path, Verification], list[Path]] | None = None,
+                    max_cases: int = MAX_CASES) -> Verification:
     """Run a campaign and judge it (see the module docstring).
 
     Parameters
@@ -292,6 +294,8 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
         ``finish(folder, verification)`` writes more files (the report) into ``folder``, the staged output
         folder that holds indices.csv and summary.json, and returns their paths; the output folder is
         replaced only when it returns.
+    max_cases : int
+        The most cases the campaign may have (a SpecError before anything is drawn otherwise).
 
     Returns
     -------
@@ -299,11 +303,12 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     """
     camp = as_campaign(campaign)
     reqs = load_campaign_requirements(camp)
+    check_case_count(camp, max_cases)          # before any folder is looked at or any case is drawn
     out_dir = None
     if write:
         out_dir = check_out(out if out is not None else default_out(camp))
     try:
-        cases = expand(camp)
+        cases = expand(camp, max_cases)
         ctx = Context.of(camp)
         t0 = time.perf_counter()
         rows = run_cases(cases, ctx, workers=workers, scheduler=scheduler, progress=progress, client=client)
