@@ -35,6 +35,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import process as _cf_process
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.interrupt import worker_signals
@@ -83,6 +84,14 @@ def _end_pool(ex: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
         if p.is_alive():
             p.kill()
             p.join(1.0)
+    # the pool's manager thread ends once its workers are gone; the standard library's exit hook would
+    # still wake it through a pipe it has closed by then ("Exception ignored ... Bad file descriptor" at
+    # exit), so it is waited for and taken off that hook's list (private to concurrent.futures as well)
+    thread = getattr(ex, "_executor_manager_thread", None)
+    if thread is not None:
+        thread.join(grace_s)
+        if not thread.is_alive():
+            _cf_process._threads_wakeups.pop(thread, None)
 
 
 class Progress:
