@@ -9,8 +9,8 @@ import pytest
 
 import drivesynth.spec.campaign as campaign
 
-MODULES = ["campaign", "common", "controllers", "messages", "names", "plan", "requirements", "scenario",
-           "sweep", "vehicle"]
+MODULES = ["campaign", "common", "controllers", "messages", "names", "plan", "plausibility", "requirements",
+           "scenario", "sweep", "vehicle"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -2,14 +2,20 @@
 
 Verbs only: each composes the stages (spec, models, sim, reduction, verify, report) and prints.  The
 stages are imported inside the commands, so that ``drivesynth --help`` and the light verbs start fast.
+Plausibility warnings (:mod:`drivesynth.spec.plausibility`) go to stderr through :func:`print_warnings`
+(``check``, ``simulate``; ``verify`` through :func:`warn_campaign`).
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from drivesynth.base.errors import InputError
+
+__all__ = ["add_parsers", "cmd_check", "cmd_compare", "cmd_info", "cmd_reduce", "cmd_simulate", "print_warnings",
+           "warn_campaign"]
 
 
 def _vehicle(path):
@@ -42,15 +48,161 @@ def cmd_info(args):
     return 0
 
 
-def cmd_check(args):
-    from drivesynth.spec import load_any
+def print_warnings(warnings) -> None:
+    """Print plausibility warnings (:class:`drivesynth.spec.plausibility.SpecWarning`) on stderr, one line each:
+    ``drivesynth: warning: <field>: <why>; check <what>``."""
+    for w in warnings:
+        print(f"drivesynth: {w.line}", file=sys.stderr, flush=True)
 
+
+def warn_campaign(campaign) -> None:
+    """Print the plausibility warnings of a resolved campaign's vehicle and of its scenarios' plants on stderr."""
+    from drivesynth.spec.plausibility import plant_warnings
+
+    print_warnings(plant_warnings(campaign.vehicle, campaign.scenario_specs))
+
+
+def cmd_check(args):
+    """Validate each file as the verb that reads it does, and print its plausibility warnings.
+
+    A vehicle and a scenario (applied to ``--vehicle`` or the default vehicle) as ``simulate`` reads
+    them; a campaign as ``verify`` does before running anything (its files, gain files and their
+    controllers, its requirements against the index names and the campaign's controllers, its case
+    count against the cap, every drawn plant); a requirements file against the index names; design
+    settings as ``drivesynth design`` reads them; a gain file (.json) as a campaign reads it, its
+    controller built.  Nothing is written.
+    """
+    from drivesynth.spec import load_vehicle
+
+    veh = load_vehicle(args.vehicle) if args.vehicle else None
     for p in args.specs:
-        spec = load_any(p)
-        kind = type(spec).__name__.lower()
-        h = getattr(spec, "spec_hash", None)
-        print(f"{p}: ok ({kind}" + (f", sha256 {h[:12]})" if h else ")"))
+        what, warnings = _check_one(Path(p), veh, args)
+        print(f"{p}: ok ({what})")
+        print_warnings(warnings)
     return 0
+
+
+def _check_one(p: Path, veh, args):
+    """(what the file is, its plausibility warnings) for one file of ``check``; SpecError on a problem."""
+    from drivesynth.spec.common import read_toml
+
+    if p.suffix.lower() == ".json":
+        return _check_gain_file(p, veh)
+    data = read_toml(p)
+    others = "engine" not in data and "scenario" not in data
+    if "campaign" in data and others:
+        return _check_campaign(p, args)
+    if ("requirement" in data or "requirements" in data) and others:
+        return _check_requirements(p)
+    kind = _settings_kind(data) if others else None
+    if kind is not None:
+        from drivesynth.synth.registry import KINDS
+
+        mod = KINDS[kind].load()
+        getattr(mod, KINDS[kind].load_settings)(p)
+        return f"{kind} design settings", []
+    return _check_spec(p, veh)
+
+
+def _check_spec(p: Path, veh):
+    """A vehicle, or a scenario applied to ``veh`` (default: the default vehicle), as ``simulate`` reads them."""
+    from drivesynth.spec import Scenario, load_any
+    from drivesynth.spec.plausibility import plant_warnings
+
+    spec = load_any(p)
+    if isinstance(spec, Scenario):
+        base = veh if veh is not None else _vehicle(None)
+        spec.apply_to(base)
+        return f"scenario, sha256 {spec.spec_hash[:12]}, on vehicle {base.meta.name}", \
+            plant_warnings(base, {spec.name: spec})
+    return f"{type(spec).__name__.lower()}, sha256 {spec.spec_hash[:12]}", plant_warnings(spec)
+
+
+def _check_campaign(p: Path, args):
+    """A campaign, checked as ``verify`` checks it before running a case."""
+    from drivesynth.spec.plausibility import plant_warnings
+    from drivesynth.verify.cases import MAX_CASES, check_case_count, expand
+    from drivesynth.verify.run import as_campaign, load_campaign_requirements
+
+    camp = as_campaign(p)
+    load_campaign_requirements(camp)
+    cap = args.max_cases if args.max_cases is not None else MAX_CASES
+    if cap < 1:
+        raise InputError(f"--max-cases {cap}: must be >= 1; fix: give the most cases the campaign may have")
+    n = check_case_count(camp, cap)
+    expand(camp, cap)                       # every drawn plant validated
+    for name, g in camp.gains.items():
+        if "format" in g:
+            _design_controller({k: v for k, v in g.items() if k != "_path"}, f"controllers.{name}")
+    return (f"campaign, sha256 {camp.spec_hash[:12]}, {n} cases", plant_warnings(camp.vehicle, camp.scenario_specs))
+
+
+def _check_requirements(p: Path):
+    """A requirements file, its index names checked as ``verify`` checks them."""
+    from drivesynth.spec import load_requirements
+    from drivesynth.verify.verdicts import check_requirements
+
+    reqs = load_requirements(p)
+    check_requirements(reqs)
+    return f"requirements, sha256 {reqs.spec_hash[:12]}, {len(reqs.requirement)} requirements", []
+
+
+def _check_gain_file(p: Path, veh):
+    """A gain file, checked as a campaign checks it (against ``veh`` when given), its controller built."""
+    from drivesynth.spec.controllers import PLAN_KINDS, check_gain_file
+    from drivesynth.spec.plan import scenario_from_gains
+    from drivesynth.spec.plausibility import SpecWarning
+
+    data = check_gain_file(p, veh)
+    if "format" not in data:
+        return "plain state-space gain file", []
+    if data["kind"] in PLAN_KINDS:           # its replay scenario, as a campaign's plan = FILE makes it
+        try:
+            scenario_from_gains(data)
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise InputError(f"{p}: the {data['kind']} plan has no usable replay schedule ({type(exc).__name__}: "
+                             f"{exc}); fix: re-run drivesynth design {data['kind']}") from None
+    _design_controller(data, str(p))
+    warnings = []
+    want = data["vehicle"].get("spec_hash")
+    if veh is None:
+        default = _vehicle(None)
+        if want != default.spec_hash:
+            warnings.append(SpecWarning(
+                "vehicle.spec_hash", f"{p} was designed for vehicle {data['vehicle'].get('name')!r} (sha256 "
+                f"{str(want)[:12]}), not the default vehicle (sha256 {default.spec_hash[:12]})",
+                "--vehicle with the vehicle it is for, or design it again (drivesynth design "
+                f"{data['kind']})"))
+    return f"{data['kind']} gain file, designed for vehicle {data['vehicle'].get('name')}", warnings
+
+
+def _design_controller(data: dict, where: str) -> None:
+    """Build a design's controller from its gain-file content, as a case does (InputError if it cannot be)."""
+    from drivesynth.synth.registry import load_controller
+
+    try:
+        load_controller(data)
+    except ImportError as exc:
+        raise InputError(f"{where}: a {data.get('kind')} gain file needs {exc.name}, which is not available in "
+                         "this installation; fix: update drivesynth") from None
+    except (KeyError, IndexError, TypeError, ValueError) as exc:   # an entry the controller needs is missing
+        raise InputError(f"{where}: the {data.get('kind')} controller cannot be built from this gain file "
+                         f"({type(exc).__name__}: {exc}); fix: re-run the design (drivesynth design "
+                         f"{data.get('kind')})") from None
+
+
+def _settings_kind(data: dict) -> str | None:
+    """The design kind whose settings file has these tables (lqr, mpc, shift, launch), else None."""
+    if "lqr" in data or "kalman" in data:
+        return "lqr"
+    if "horizon" in data or "osqp" in data:
+        return "mpc"
+    if "condition" in data:
+        cond, design = data.get("condition"), data.get("design")
+        shift = (isinstance(cond, dict) and ("from_gear" in cond or "to_gear" in cond)) or \
+            (isinstance(design, dict) and "variant" in design)
+        return "shift" if shift else "launch"
+    return None
 
 
 _OUT_KINDS = {".csv": "to_csv", ".mat": "to_mat"}
@@ -68,9 +220,12 @@ def cmd_simulate(args):
                 raise InputError(f"{opt} {p}: unknown file type '{p.suffix}'; fix: use one of {', '.join(kinds)}")
             if not p.parent.exists():
                 raise InputError(f"{opt} {p}: folder {p.parent} does not exist; fix: create it first")
+    from drivesynth.spec.plausibility import plausibility_warnings
+
     base = _vehicle(args.vehicle)
     scen = load_scenario(scenario_path(args.scenario))
     veh = scen.apply_to(base)
+    print_warnings(plausibility_warnings(veh))
     ctrl = None
     if args.controller:
         from drivesynth.synth.registry import controller_for_run
@@ -207,8 +362,16 @@ def add_parsers(sub) -> None:
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_info)
 
-    s = sub.add_parser("check", help="validate spec files, nothing else")
-    s.add_argument("specs", nargs="+")
+    s = sub.add_parser("check", help="validate spec, campaign, requirements, settings and gain files, nothing else",
+                       description="Validate each file as the verb that reads it does (a campaign as verify does "
+                       "before its first case) and print plausibility warnings on stderr. Exit 0 all valid, "
+                       "2 the first invalid one (one line naming the key and the fix).")
+    s.add_argument("specs", nargs="+", metavar="FILE",
+                   help="a vehicle, scenario, campaign, requirements or design-settings .toml, or a gain .json")
+    s.add_argument("--vehicle", help="the vehicle scenarios and gain files are checked against "
+                   "(default: specs/vehicles/default.toml; a gain file for another vehicle is then only a warning)")
+    s.add_argument("--max-cases", type=int, metavar="N", default=None,
+                   help="the most cases a campaign may expand to (default 200000, as verify)")
     s.set_defaults(func=cmd_check)
 
     s = sub.add_parser("simulate", help="simulate a scenario on H_M")

@@ -38,9 +38,11 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from drivesynth.base.errors import SpecError
 from drivesynth.spec.messages import (
     NOTHING,
     TAG_PREFIX,
+    _count,
     _key,
     _Raw,
     _submodels,
@@ -56,6 +58,8 @@ from drivesynth.spec.messages import (
 # --------------------------------------------------------------------------
 
 Num = Annotated[float, Strict(), AllowInfNan(False)]
+#: true or false only (pydantic's lax bool would take "yes", "off", 1 or 0 for a boolean)
+Bool = Annotated[bool, Strict()]
 Pos = Annotated[Num, Field(gt=0)]
 NonNeg = Annotated[Num, Field(ge=0)]
 Int = Annotated[int, Strict()]
@@ -156,14 +160,14 @@ def list_check(
     def check(v: Sequence[float]) -> Sequence[float]:
         if n is not None and len(v) != n:
             raise problem(
-                f"must have exactly {n} entries, has {len(v)}",
-                f"give {{desc}} as a list of exactly {n} numbers",
+                f"must have exactly {_count(n)}, has {len(v) or 'none'}",
+                f"give {{desc}} as a list of exactly {_count(n, 'number')}",
                 got=v,
             )
         if min_n is not None and len(v) < min_n:
             raise problem(
-                f"must have at least {min_n} entries, has {len(v)}",
-                f"give {{desc}} as a list of at least {min_n} numbers",
+                f"must have at least {_count(min_n)}, has {len(v) or 'none'}",
+                f"give {{desc}} as a list of at least {_count(min_n, 'number')}",
                 got=v,
             )
         if first is not None and len(v) > 0 and v[0] != first:
@@ -329,8 +333,160 @@ _AT_LINE = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
 _AT_END = re.compile(r"\s*\(at end of document\)\s*$")
 
 
+#: The byte order mark some editors put at the start of a UTF-8 file; TOML does not allow it, so it is dropped.
+BOM = "\ufeff"
+
+_LIST_AT_MOST = 40
+
+
+def listing(folder: str | os.PathLike[str], suffix: str = ".toml", *, stems: bool = False) -> str:
+    """What a folder holds, for a "not found" message.
+
+    Parameters
+    ----------
+    folder : str or path
+        The folder that was looked in.
+    suffix : str, optional
+        The kind of file that was looked for (``".toml"``, ``".json"``).
+    stems : bool, optional
+        Name the files without their suffix (names a bare-name lookup accepts).
+
+    Returns
+    -------
+    str
+        ``"folder F holds a, b, c"``, ``"folder F holds no .toml file"`` or ``"folder F does not exist"``
+        (F absolute; at most 40 names, then how many more).
+    """
+    d = Path(folder).absolute()
+    if not d.is_dir():
+        return f"folder {d} does not exist" if not d.exists() else f"{d} is a file, not a folder"
+    names = sorted((q.stem if stems else q.name) for q in d.iterdir() if q.is_file() and q.suffix == suffix)
+    if not names:
+        return f"folder {d} holds no {suffix} file"
+    more = f" and {len(names) - _LIST_AT_MOST} more" if len(names) > _LIST_AT_MOST else ""
+    return f"folder {d} holds {', '.join(names[:_LIST_AT_MOST])}{more}"
+
+
+def closest(name: str, folder: str | os.PathLike[str], suffix: str = ".toml", *, stems: bool = False) -> str:
+    """``"did you mean X? "`` for the file of ``folder`` whose name is closest to ``name``, else ``""``.
+
+    Parameters
+    ----------
+    name : str
+        The name that was not found.
+    folder : str or path
+        The folder to look in.
+    suffix : str, optional
+        The kind of file.
+    stems : bool, optional
+        Compare and name without the suffix.
+
+    Returns
+    -------
+    str
+        The hint, ending in a space, or the empty string.
+    """
+    d = Path(folder)
+    if not d.is_dir():
+        return ""
+    files = {q.stem: q for q in d.iterdir() if q.is_file() and q.suffix == suffix}
+    close = difflib.get_close_matches(Path(name).stem, list(files), n=1)   # by stem: every name ends alike
+    if not close:
+        return ""
+    return f"did you mean {close[0] if stems else files[close[0]].name}? "
+
+
+def missing_named_file(name: str, kind: str, folder: Path | None, rel: Path) -> SpecError:
+    """The error for a path or bare name that names no file: where it was looked for, what is there, the fix.
+
+    Parameters
+    ----------
+    name : str
+        The path or bare name as given (e.g. ``"tip_in_2n"``, ``"runs/x.toml"``, a folder).
+    kind : str
+        What it should name, e.g. ``"scenario"``, ``"campaign"``.
+    folder : Path or None
+        The repository folder bare names are looked up in (None: the repository cannot be located).
+    rel : Path
+        That folder relative to the repository, for the message when it cannot be located.
+
+    Returns
+    -------
+    SpecError
+        To be raised: ``<name>: (file): no such <kind> file or <kind> name (got looked for ...); fix: ...``,
+        naming the folder of the names and what it holds (or that it is empty or missing).
+    """
+    p = Path(name)
+    bare = "/" not in name and os.sep not in name
+    stem = name[:-5] if name.endswith(".toml") else name
+    looked = [str(p.absolute())]
+    if bare and folder is not None:
+        looked.append(str(folder / f"{stem}.toml"))
+    names = (listing(folder, stems=True) if folder is not None
+             else f"the repository holding {rel} cannot be located; set DRIVESYNTH_ROOT")
+    if p.is_dir():
+        what = f"is a folder, not a {kind} file"
+        fix = f"give one of its .toml files ({listing(p)}) or a {kind} name ({names})"
+    elif bare:
+        what = f"no such {kind} file or {kind} name"
+        hint = closest(stem, folder, stems=True) if folder is not None else ""
+        fix = f"{hint}give a {kind} name ({names}) or the path of a {kind} .toml file"
+    else:
+        what = f"no such {kind} file or {kind} name"
+        fix = f"{closest(p.name, p.parent)}check the path ({listing(p.parent)}), or give a {kind} name ({names})"
+    return spec_error(name, "(file)", f"{what}; looked for {' and '.join(looked)}", name, fix)
+
+
+def read_text(path: str | os.PathLike[str], what: str = "spec") -> str:
+    """Read a UTF-8 text file, without a leading byte order mark.
+
+    Parameters
+    ----------
+    path : str or path
+        The file.
+    what : str, optional
+        What the file is, for the fix hints (``"spec"``, ``"gain file"``).
+
+    Returns
+    -------
+    str
+        The text (a UTF-8 byte order mark at its start dropped).
+
+    Raises
+    ------
+    SpecError
+        One line for every failure: missing (naming the folder looked in and what it holds), a folder,
+        unreadable, not UTF-8.
+    """
+    p = Path(path)
+    label = str(path)
+    suffix = p.suffix or ".toml"
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise spec_error(
+            label, "(file)", "file not found", _Raw(str(p.absolute())),
+            f"{closest(p.name, p.parent, suffix)}check the path ({listing(p.parent, suffix)})",
+        ) from None
+    except IsADirectoryError:
+        raise spec_error(label, "(file)", "is a folder, not a file", _Raw(str(p.absolute())),
+                         f"give the path of a {suffix} file ({listing(p, suffix)})") from None
+    except OSError as exc:
+        raise spec_error(label, "(file)", f"cannot be read: {exc.strerror or exc}", _Raw(str(p.absolute())),
+                         "check the file permissions") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise spec_error(label, "(file)", "is not UTF-8 text", _Raw(f"byte {exc.start}"),
+                         f"save the {what} as UTF-8 text") from None
+    return text[1:] if text.startswith(BOM) else text
+
+
 def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read and parse a TOML file.
+    """Read and parse a TOML file: the one place where the product parses TOML.
+
+    A UTF-8 byte order mark at the start of the file is dropped (some editors write one; TOML itself
+    does not allow it).
 
     Parameters
     ----------
@@ -345,28 +501,11 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     Raises
     ------
     SpecError
-        One line for every failure: missing, unreadable, not UTF-8, a TOML syntax error (with its line).
+        One line for every failure: missing, unreadable, not UTF-8 (:func:`read_text`), a TOML syntax
+        error (with its line).
     """
-    p = Path(path)
     label = str(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise spec_error(
-            label, "(file)", "file not found", _Raw(str(p.absolute())),
-            "check the path, or give a bare scenario name that exists in specs/scenarios/",
-        ) from None
-    except IsADirectoryError:
-        raise spec_error(label, "(file)", "is a directory, not a file", _Raw(str(p.absolute())),
-                         "give the path of a .toml file") from None
-    except OSError as exc:
-        raise spec_error(label, "(file)", f"cannot be read: {exc.strerror or exc}", _Raw(str(p.absolute())),
-                         "check the file permissions") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise spec_error(label, "(file)", "is not UTF-8 text", _Raw(f"byte {exc.start}"),
-                         "save the spec as UTF-8 TOML") from None
+    text = read_text(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -519,6 +658,7 @@ __all__ = [
     "NOTHING",
     "SCENARIOS_REL",
     "TAG_PREFIX",
+    "Bool",
     "Int",
     "NonNeg",
     "Num",
@@ -526,12 +666,17 @@ __all__ = [
     "SpecDocument",
     "SpecModel",
     "Str",
+    "BOM",
     "apply_dotted",
+    "closest",
     "dotted",
     "fmt_value",
     "forbid_unknown",
     "list_check",
+    "listing",
+    "missing_named_file",
     "problem",
+    "read_text",
     "read_toml",
     "repo_root",
     "require_order",

@@ -18,8 +18,18 @@ import numpy as np
 from pydantic import BeforeValidator, Discriminator, Field, Tag, model_validator
 
 from drivesynth.base.errors import SpecError
-from drivesynth.spec.common import Num, SpecModel, Str, _Raw, fmt_value, forbid_unknown, problem, spec_error
-from drivesynth.spec.names import find_file
+from drivesynth.spec.common import (
+    Num,
+    SpecModel,
+    Str,
+    _Raw,
+    fmt_value,
+    forbid_unknown,
+    problem,
+    read_text,
+    spec_error,
+)
+from drivesynth.spec.names import find_file, not_found
 from drivesynth.spec.plan import GAINS_FORMAT
 from drivesynth.spec.vehicle import Vehicle
 
@@ -27,11 +37,14 @@ __all__ = [
     "CONTROLLER_KINDS",
     "GAIN_FILE_KEYS",
     "N_GEARS",
+    "PLAN_FILE_KEYS",
     "PLAN_KINDS",
     "ControllerSpec",
     "Damper",
     "GainFile",
     "OpenLoop",
+    "check_gain_content",
+    "check_gain_file",
     "load_gain_file",
 ]
 
@@ -40,6 +53,9 @@ GAIN_FILE_KEYS = ("A", "B", "C", "D", "dt")
 N_GEARS = 7  # a gear-scheduled gain file stacks one matrix per gear -1..5
 #: Gain-file kinds that carry a plan (a schedule of their own): a campaign replays them with ``plan =``.
 PLAN_KINDS = ("shift", "launch")
+#: What a plan's controller needs besides every design's keys: the engine-speed hold and the tracking law's
+#: gains (its plan and replay schedule are checked where the campaign replays it, ``plan = FILE``).
+PLAN_FILE_KEYS = ("hold", "tracking")
 
 
 class OpenLoop(SpecModel):
@@ -165,20 +181,89 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
     """
     p = find_file(name, base, root)
     if p is None:
-        raise spec_error(file, key, "gain file not found", name,
-                         'give the path of a gain .json file (relative to the campaign file or the repository), '
-                         '"open_loop", or an inline { kind = "damper", gain = K }')
+        where, fix = not_found(name, base, root, "gain", suffix=".json")
+        raise spec_error(file, key, f"gain file not found; {where}", name,
+                         f'{fix}; or give "open_loop" or an inline {{ kind = "damper", gain = K }}')
+    data = _read_json(p, file, key, name)
+    check_gain_content(data, p, vehicle, file, key, name)
+    data = dict(data)
+    data["_path"] = str(p)
+    return data
+
+
+def check_gain_file(path: str | Path, vehicle: Vehicle | None = None) -> dict:
+    """The checks :func:`load_gain_file` makes, on a gain file named on its own (``drivesynth check``).
+
+    Parameters
+    ----------
+    path : str or Path
+        The gain file (.json).
+    vehicle : Vehicle, optional
+        The vehicle a design's gain file must have been designed for (its spec hash); None skips that
+        check.
+
+    Returns
+    -------
+    dict
+        The gain file's content (``dt`` in s).
+
+    Raises
+    ------
+    SpecError
+        One line naming the file and the entry, as :func:`load_gain_file`.
+    """
+    p = Path(path)
+    read_text(p, "gain file")     # missing, a folder, unreadable: one line naming where it looked
+    data = _read_json(p, str(p), "(file)", str(p))
+    check_gain_content(data, p, vehicle, str(p), "(file)", str(p))
+    return data
+
+
+def _read_json(p: Path, file: str, key: str, name: str) -> dict:
+    """A gain file's JSON object (a UTF-8 byte order mark at its start is dropped)."""
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(p.read_text(encoding="utf-8-sig"))
+    except json.JSONDecodeError as exc:
+        raise spec_error(file, key, f"gain file {p} is not readable JSON (line {exc.lineno}, column {exc.colno}: "
+                         f"{exc.msg})", name,
+                         "write the gain file as a JSON object (a design's output, or A, B, C, D and dt)") from None
+    except (OSError, UnicodeDecodeError) as exc:
         raise spec_error(file, key, f"gain file {p} is not readable JSON ({type(exc).__name__})", name,
                          "write the gain file as a JSON object (a design's output, or A, B, C, D and dt)") from None
     if not isinstance(data, dict):
         raise spec_error(file, key, f"gain file {p} is not a JSON object", name,
                          "write the gain file as a JSON object (a design's output, or A, B, C, D and dt)")
+    return data
+
+
+def check_gain_content(data: dict, p: Path, vehicle: Vehicle | None, file: str, key: str, name: str) -> None:
+    """Every check of a gain file's content: a design's (format, keys, dt, vehicle, numbers, shapes,
+    torque limits) or a plain state-space law's (keys, shapes, finite numbers, torque limits, start state).
+
+    Parameters
+    ----------
+    data : dict
+        The gain file's JSON object.
+    p : Path
+        The file it was read from.
+    vehicle : Vehicle or None
+        The vehicle a design's gain file must carry the spec hash of (None: not checked).
+    file, key, name : str
+        The file, the dotted key and the gain file as written there, for the messages.
+
+    Raises
+    ------
+    SpecError
+        On the first problem, one line.
+    """
     if "format" in data:
         _check_design_gains(data, p, file, key, name, vehicle)
         _check_design_numbers(data, name, file, key)
+        _check_plain_limits(data, name, file, key, design=True)
+        try:
+            _check_curve(data)
+        except (ValueError, TypeError) as exc:
+            raise _gain_error(name, str(exc), "re-run the design", file, key) from None
     else:
         missing = [k for k in GAIN_FILE_KEYS if k not in data]
         if missing:
@@ -192,24 +277,23 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
                              "A is n x n, B n x 3, C 1 x n, D 1 x 3 (inputs omega_e, omega_vehicle, T_e demand), "
                              "dt > 0, all finite") from None
         _check_plain_limits(data, name, file, key)
-    data = dict(data)
-    data["_path"] = str(p)
-    return data
 
 
-def _check_design_gains(data: dict, p: Path, file: str, key: str, name: str, vehicle: Vehicle) -> None:
+def _check_design_gains(data: dict, p: Path, file: str, key: str, name: str, vehicle: Vehicle | None) -> None:
     """A design's gain file: its format, the keys every design writes, ``dt`` > 0 and the vehicle's spec hash."""
     if data["format"] != GAINS_FORMAT:
         raise spec_error(file, key, f"gain file {p} has an unsupported format", data["format"],
                          f'use a "{GAINS_FORMAT}" file (re-run the design)')
     missing = [k for k in ("kind", "name", "vehicle", "dt") if k not in data]
+    if data.get("kind") in PLAN_KINDS:
+        missing += [k for k in PLAN_FILE_KEYS if k not in data]
     if missing:
         raise spec_error(file, key, f"gain file {p} lacks {', '.join(missing)}", name, "re-run the design")
     dt = data["dt"]
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
         raise spec_error(file, key, f"gain file {p} has dt = {dt!r}", name, "re-run the design")
     want = data["vehicle"].get("spec_hash") if isinstance(data["vehicle"], dict) else None
-    if want != vehicle.spec_hash:
+    if vehicle is not None and want != vehicle.spec_hash:
         raise spec_error(file, key, f"gain file {p} was designed for another vehicle (spec hash "
                          f"{str(want)[:12]}, the campaign's is {vehicle.spec_hash[:12]})", name,
                          "re-run the design for the campaign's vehicle, or set campaign.vehicle to the vehicle "
@@ -241,6 +325,11 @@ def _check_state_space(data: dict) -> None:
     dt = float(data["dt"])
     if not all(np.all(np.isfinite(m)) for m in mats) or not (math.isfinite(dt) and dt > 0):
         raise ValueError("non-finite entries or dt <= 0")
+    _check_curve(data)
+
+
+def _check_curve(data: dict) -> None:
+    """The optional ``u_max_curve``: [[speeds in rad/s, increasing], [torques in N m]] of equal length."""
     if "u_max_curve" in data:
         c = data["u_max_curve"]
         w, T = (np.asarray(x, float).ravel() for x in c) if isinstance(c, (list, tuple)) and len(c) == 2 else ((), ())
@@ -250,23 +339,30 @@ def _check_state_space(data: dict) -> None:
 
 
 def _gain_error(name: str, what: str, fix: str, file: str, key: str) -> SpecError:
-    """The one-line error ``<gain file>: <what> (<key> of <campaign>); fix: <fix>``."""
-    return SpecError(" ".join(f"{name}: {what} ({key} of {file}); fix: {fix}".split()))
+    """The one-line error ``<gain file>: <what> (<key> of <campaign>); fix: <fix>`` (without the campaign
+    part for a gain file checked on its own)."""
+    where = "" if file == name else f" ({key} of {file})"
+    return SpecError(" ".join(f"{name}: {what}{where}; fix: {fix}".split()))
 
 
-def _check_plain_limits(data: dict, name: str, file: str, key: str) -> None:
-    """A plain gain file's torque limits (u_min < u_max, N m) and start state (one entry per state)."""
+def _check_plain_limits(data: dict, name: str, file: str, key: str, design: bool = False) -> None:
+    """A gain file's torque limits (u_min < u_max, N m, where given) and a plain law's start state (one
+    entry per state).  ``design``: a design's gain file, whose fix is to design it again."""
     lim = {}
     for k, default in (("u_min", -math.inf), ("u_max", math.inf)):
         v = data.get(k, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-            raise _gain_error(name, f"{k} is {fmt_value(v)}, not a number", f"give {k} as a torque in N m "
+            raise _gain_error(name, f"{k} is {fmt_value(v)}, not a number",
+                              "re-run the design" if design else f"give {k} as a torque in N m "
                               "(or leave it out: unbounded)", file, key)
         lim[k] = v
     if not lim["u_min"] < lim["u_max"]:
         raise _gain_error(name, f"u_min {fmt_value(lim['u_min'])} is not below u_max {fmt_value(lim['u_max'])}",
-                          "give the torque limits with u_min < u_max (N m)", file, key)
-    if data.get("x0") is not None:
+                          "re-run the design (check the [limits] of its settings)" if design
+                          else "give the torque limits with u_min < u_max (N m)", file, key)
+    if design:
+        return
+    if data.get("x0") is not None and "A" in data:
         n = np.asarray(data["A"], float).shape[-1] if np.size(data["A"]) else 0
         try:
             x0 = np.asarray(data["x0"], float)

@@ -13,7 +13,7 @@ import os
 import re
 from pathlib import Path
 
-from drivesynth.spec.common import _Raw, repo_root, spec_error
+from drivesynth.spec.common import closest, listing, missing_named_file, repo_root
 
 __all__ = [
     "CAMPAIGNS_REL",
@@ -22,6 +22,7 @@ __all__ = [
     "campaign_path",
     "find_file",
     "find_requirements",
+    "not_found",
 ]
 
 CAMPAIGNS_REL = Path("verification") / "campaigns"
@@ -97,7 +98,7 @@ def campaign_path(name: str | os.PathLike[str] | None = None) -> Path:
     Raises
     ------
     SpecError
-        If there is no such file or campaign name (the message lists the known names).
+        If there is no such file or campaign name (the message says where it looked and lists the known names).
     """
     if name is None:
         name = "default"
@@ -106,13 +107,53 @@ def campaign_path(name: str | os.PathLike[str] | None = None) -> Path:
         return p
     root = repo_root()
     s = str(name)
-    known = "(none found)"
-    if root is not None:
-        if "/" not in s and os.sep not in s:
-            stem = s[:-5] if s.endswith(".toml") else s
-            c = root / CAMPAIGNS_REL / f"{stem}.toml"
-            if c.is_file():
-                return c
-        known = ", ".join(sorted(q.stem for q in (root / CAMPAIGNS_REL).glob("*.toml"))) or known
-    raise spec_error(s, "(file)", "no such campaign file or campaign name", _Raw(str(p.absolute())),
-                     f"give an existing .toml path or one of the names in verification/campaigns/: {known}")
+    if root is not None and "/" not in s and os.sep not in s:
+        stem = s[:-5] if s.endswith(".toml") else s
+        c = root / CAMPAIGNS_REL / f"{stem}.toml"
+        if c.is_file():
+            return c
+    raise missing_named_file(s, "campaign", root / CAMPAIGNS_REL if root is not None else None, CAMPAIGNS_REL)
+
+
+def not_found(name: str, base: Path, root: Path | None, kind: str, rel: Path | None = None,
+              suffix: str = ".toml") -> tuple[str, str]:
+    """Where a file a campaign names was looked for, and the fix: what the folders hold.
+
+    Parameters
+    ----------
+    name : str
+        The file name, path or bare name as written in the campaign.
+    base : Path
+        The folder of the campaign file.
+    root : Path or None
+        The repository root.
+    kind : str
+        What the file is, e.g. ``"scenario"``, ``"requirements"``, ``"vehicle"``.
+    rel : Path, optional
+        The repository folder of bare names (``specs/scenarios``), if ``kind`` has them.
+    suffix : str, optional
+        The file type (``".toml"``, ``".json"``).
+
+    Returns
+    -------
+    (str, str)
+        ``"looked for A and B"`` and the fix, naming what the folders looked in hold (or that they are
+        empty or missing), with the closest name if one is close.
+    """
+    p = Path(name)
+    looked = [p] if p.is_absolute() else [base / p] + ([root / p] if root is not None else [])
+    bare = "/" not in name and os.sep not in name
+    folder = root / rel if (root is not None and rel is not None) else None
+    if bare and folder is not None:
+        looked.append(folder / (name if name.endswith(suffix) else f"{name}{suffix}"))
+    where = "looked for " + " and ".join(str(c) for c in looked)
+    if bare and folder is not None:
+        fix = (f"{closest(name, folder, suffix, stems=True)}give a {kind} name ({listing(folder, suffix, stems=True)}) "
+               f"or the path of a {kind} {suffix} file, relative to the campaign file or the repository")
+    else:
+        near = next((c.parent for c in looked if c.parent.is_dir()), looked[0].parent)   # a folder that exists
+        fix = (f"{closest(p.name, near, suffix)}check the path ({listing(near, suffix)}; it is taken "
+               "relative to the campaign file, then to the repository)")
+        if folder is not None:
+            fix += f", or give a {kind} name ({listing(folder, suffix, stems=True)})"
+    return where, fix

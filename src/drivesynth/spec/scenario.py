@@ -27,6 +27,7 @@ from drivesynth.spec.common import (
     _Raw,
     fmt_value,
     list_check,
+    missing_named_file,
     problem,
     read_toml,
     repo_root,
@@ -477,25 +478,19 @@ def scenario_path(name: str | os.PathLike[str]) -> Path:
     Raises
     ------
     SpecError
-        If there is no such file or name (the message lists the known names).
+        If there is no such file or name (the message says where it looked and lists the known names).
     """
     p = Path(name)
     if p.is_file():
         return p
     root = repo_root()
-    candidates: list[Path] = []
     s = str(name)
     if root is not None and os.sep not in s and "/" not in s:
         stem = s[:-5] if s.endswith(".toml") else s
         cand = root / SCENARIOS_REL / f"{stem}.toml"
         if cand.is_file():
             return cand
-        candidates = sorted((root / SCENARIOS_REL).glob("*.toml"))
-    known = ", ".join(c.stem for c in candidates) if candidates else "(none found)"
-    raise spec_error(
-        s, "(file)", "no such scenario file or scenario name", _Raw(str(p.absolute())),
-        f"give an existing .toml path or one of the names in specs/scenarios/: {known}",
-    )
+    raise missing_named_file(s, "scenario", root / SCENARIOS_REL if root is not None else None, SCENARIOS_REL)
 
 
 __all__ = [

@@ -27,6 +27,7 @@ import numpy as np
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.io import atomic_write_text
+from drivesynth.spec.common import listing
 from drivesynth.spec.plan import GAINS_FORMAT
 
 FORMAT = GAINS_FORMAT
@@ -83,10 +84,10 @@ def read_gain_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and check a gain file; one-line InputError if it is missing or malformed."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")       # a UTF-8 byte order mark at the start is dropped
     except FileNotFoundError:
-        raise InputError(f"{path}: gain file not found; fix: check the path or run the design "
-                         "(drivesynth design lqr|mpc|shift|launch)") from None
+        raise InputError(f"{path}: gain file not found; fix: check the path ({listing(p.parent, '.json')}) or run "
+                         "the design (drivesynth design lqr|mpc|shift|launch)") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a directory, not a gain file; fix: give the path of a .json gain file") from None
     except UnicodeDecodeError:

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import importlib
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
 from drivesynth.base.errors import InputError
 from drivesynth.spec import default_vehicle_path, load_vehicle
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.common import read_toml, repo_root
 from drivesynth.synth.export import lqr_header
 from drivesynth.synth.gains import check_vehicle, dumps, read_gain_file, write_gain_file, write_text_file
 from drivesynth.synth.lqr import prime
@@ -183,8 +182,7 @@ def ensure_designs(campaign_file, log=print):
     checked, not rewritten, by the campaign. The campaign's controllers and its ``plan =`` scenarios
     are looked at. Returns the list of files written.
     """
-    with open(campaign_file, "rb") as fh:
-        doc = tomllib.load(fh)
+    doc = read_toml(campaign_file)
     refs = [(f"controller {n}", s) for n, s in doc.get("controllers", {}).items()]
     refs += [(f"scenario {n}", s.get("plan")) for n, s in doc.get("scenarios", {}).items() if isinstance(s, dict)]
     written, done = [], set()

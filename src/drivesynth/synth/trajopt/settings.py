@@ -13,7 +13,18 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from drivesynth.base.errors import InputError, SpecError
-from drivesynth.spec.common import Int, Num, Pos, SpecDocument, SpecModel, Str, problem, read_toml, repo_root
+from drivesynth.spec.common import (
+    Int,
+    Num,
+    Pos,
+    SpecDocument,
+    SpecModel,
+    Str,
+    listing,
+    problem,
+    read_toml,
+    repo_root,
+)
 
 __all__ = [
     "SETTINGS_REL", "DesignSection", "ShiftDesign", "ShiftCondition", "LaunchCondition", "Limits", "Grid",
@@ -183,8 +194,8 @@ def _settings_path(kind: str, path) -> Path:
     if path is not None:
         p = Path(path)
         if not p.is_file():
-            raise SpecError(f"{p}: (file): settings file not found; fix: check the path or use the default "
-                            f"controllers/settings/{kind}.toml")
+            raise SpecError(f"{p}: (file): settings file not found; fix: check the path ({listing(p.parent)}) or use "
+                            f"the default controllers/settings/{kind}.toml")
         return p
     root = repo_root()
     if root is None:
