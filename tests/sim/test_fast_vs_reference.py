@@ -23,11 +23,14 @@ def veh():
 
 
 @pytest.fixture(scope="module", params=STANDARD)
-def pair(request, veh):
-    """(fast, reference) results of one scenario; each reference run happens once."""
+def pair(request, veh, reference_runs):
+    """(fast, reference) results of one scenario; each reference run happens once per session."""
     scen = load_scenario(scenario_path(request.param))
     v = scen.apply_to(veh)
-    return simulate(v, scen), simulate(v, scen, method="reference")
+    key = (request.param, "open")
+    if key not in reference_runs:
+        reference_runs[key] = simulate(v, scen, method="reference")
+    return simulate(v, scen), reference_runs[key]
 
 
 def _events(res):

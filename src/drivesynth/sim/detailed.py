@@ -1,4 +1,5 @@
-"""The H_M runner: one run of the detailed model on the compiled kernel (fast) or the solve_ivp reference."""
+"""The H_M runner: one run of the detailed model on the compiled kernel (fast), the exponential path (exact,
+:mod:`drivesynth.sim.exact`) or the solve_ivp reference."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from drivesynth.sim.checks import clutch_power_check, energy_check
 from drivesynth.sim.context import MAX_EVENTS, input_schedule, run_counters
 from drivesynth.sim.controllers import N_GEARS, LinearController, SampledController, loop_signals
 from drivesynth.sim.derived import ND, compute_derived
+from drivesynth.sim.exact import exact_loop, run_exact
 from drivesynth.sim.initial import initial_state
 from drivesynth.sim.reference import run_reference
 from drivesynth.sim.result import SimulationResult
@@ -56,20 +58,24 @@ class _Run:
 def simulate_detailed(vehicle, scenario, controller=None, *, method="fast", rtol=1e-6, atol=None,
                       ref=None, y_noise=None, y_quant=(0.0, 0.0), delay=0, P=None) -> SimulationResult:
     """Simulate H_M on ``scenario``; the arguments are :func:`drivesynth.sim.simulate.simulate`'s."""
-    if method not in ("fast", "reference"):
-        raise InputError(f"method: unknown '{method}'; fix: use 'fast' or 'reference'")
+    if method not in ("fast", "reference", "exact"):
+        raise InputError(f"method: unknown '{method}'; fix: use 'fast', 'exact' or 'reference'")
     run = _Run(vehicle, scenario, rtol, atol, P)
     ref, y_noise = loop_signals(controller, run.dt, run.u_sched, L.U_TE, ref, y_noise)
-    compiled_before = bool(K.run_lti.signatures) if method == "fast" else True
+    compiled_before = (bool(K.run_lti.signatures) if method == "fast"
+                       else bool(exact_loop.signatures) if method == "exact" else True)
     t_start = _time.perf_counter()
     if method == "reference":
         run_reference(run, controller, ref, y_noise, y_quant, delay)
+    elif method == "exact":
+        run_exact(run, controller, ref, y_noise, y_quant, delay)
     elif controller is None or isinstance(controller, LinearController):
         _run_fast_lti(run, controller, ref, y_noise, y_quant, delay)
     else:
         _run_fast_python(run, controller, ref, y_noise, y_quant, delay)
     wall = _time.perf_counter() - t_start
     res = finish(run, method, wall)
+    res.counters.update(getattr(run, "extra_counters", {}))
     res.counters["includes_compilation"] = not compiled_before
     return res
 
