@@ -19,6 +19,7 @@ import pytest
 import scipy.linalg as sla
 
 from drivesynth.base.errors import InputError, SpecError
+from drivesynth.models.detailed.params import build_params
 from drivesynth.reduction import reduce, simulate
 from drivesynth.sim.context import input_schedule
 from drivesynth.sim.controllers import LinearController
@@ -26,6 +27,8 @@ from drivesynth.spec import Scenario, default_vehicle_path, load_scenario, load_
 from drivesynth.spec.common import repo_root
 from drivesynth.synth import gains, lqr, registry
 from drivesynth.synth.export import lqr_header
+from drivesynth.verify.backlash import backlash_report
+from drivesynth.verify.cases import modified_scenario
 from drivesynth.verify.indices import event_indices
 
 ROOT = repo_root()
@@ -244,6 +247,9 @@ def test_initial_state_starts_without_a_transient(veh, ctrl):
     (lambda d: d["lqr"].update(twist_rate_mx=0.1), "lqr.twist_rate_mx"),
     (lambda d: d["lqr"].pop("torque_max"), "lqr.torque_max"),
     (lambda d: d["lqr"].update(torque_max=-1.0), "lqr.torque_max"),
+    (lambda d: d["lqr"].update(twist_rate_max=[0.15, 0.1]), "lqr.twist_rate_max"),
+    (lambda d: d["lqr"].update(error_max=[75.0, 75.0, 75.0, 25.0, -15.0]), "lqr.error_max[4]"),
+    (lambda d: d["lqr"].update(torque_max=[6.0, 6.0, 6.0, 6.0, "6"]), "lqr.torque_max[4]"),
     (lambda d: d["kalman"].update(sigma_omega_e="0.05"), "kalman.sigma_omega_e"),
     (lambda d: d["design"].update(gears=[1, 2, 2]), "design.gears"),
     (lambda d: d["design"].update(gears=[6]), "design.gears[0]"),
@@ -391,8 +397,8 @@ def _to_toml(d: dict) -> str:
 
 
 def test_weights_that_damp_past_critical_still_design(veh, rm):
-    """A stronger shuffle weight (twist_rate_max 0.15 -> 0.1) makes the 4th- and 5th-gear design loops
-    overdamped (all poles real): the design still writes, with no shuffle frequency for those gears."""
+    """A stronger shuffle weight (twist_rate_max 0.1 in every gear) makes the 5th-gear design loop
+    overdamped (all poles real): the design still writes, with no shuffle frequency for that gear."""
     d = _raw_settings()
     d["lqr"]["twist_rate_max"] = 0.1
     content = lqr.design(veh, d, rm=rm)
@@ -425,3 +431,86 @@ def test_tip_out_reserve_damps_the_5th_gear_tip_out(veh, rm):
     assert pp(e1) < pp(e0), (pp(e1), pp(e0))
     z0, z1 = e0["damping_ratio"], e1["damping_ratio"]
     assert np.isnan(z1) or z1 > max(0.08, z0), (z0, z1)
+
+
+# --------------------------------------------------------------------------
+# per-gear weights and the 5th-gear backlash impact
+# --------------------------------------------------------------------------
+
+
+def _uniform(raw):
+    """The settings with the 1st-gear maxima in every gear (the design before the per-gear weights)."""
+    d = copy.deepcopy(raw)
+    for key in ("twist_rate_max", "error_max", "integral_max", "torque_max"):
+        v = d["lqr"][key]
+        d["lqr"][key] = v[0] if isinstance(v, list) else v
+    return d
+
+
+@pytest.mark.parametrize("g", GEARS)
+def test_each_gear_is_weighted_with_its_own_maxima(content, g):
+    """Q and R of gear g are Bryson's weights of gear g's entries of the settings (a number: every gear)."""
+    raw = _raw_settings()["lqr"]
+    mx = {k: (raw[k][int(g) - 1] if isinstance(raw[k], list) else raw[k])
+          for k in ("twist_rate_max", "error_max", "integral_max", "torque_max")}
+    d = content["gears"][g]
+    k, b = d["k"], d["b"]
+    c_e = np.array([-k, -b, 0.0])
+    Q = np.diag([0.0, 1.0 / mx["twist_rate_max"] ** 2, 1.0 / mx["integral_max"] ** 2])
+    Q += np.outer(c_e, c_e) / mx["error_max"] ** 2
+    np.testing.assert_allclose(np.array(d["lqr"]["Q"]), Q, rtol=1e-12)
+    np.testing.assert_allclose(np.array(d["lqr"]["R"]), [[1.0 / mx["torque_max"] ** 2]], rtol=1e-12)
+
+
+def test_a_gears_maximum_changes_only_that_gears_law(veh, rm):
+    """Five equal values are the one value; changing the 5th entry changes gear 5's law and no other."""
+    one = _uniform(_raw_settings())
+    five = copy.deepcopy(one)
+    five["lqr"]["error_max"] = [one["lqr"]["error_max"]] * 5
+    a, b = (json.loads(gains.dumps(lqr.design(veh, d, rm=rm)))["gears"] for d in (one, five))
+    assert a == b
+    five["lqr"]["error_max"][4] = 15.0
+    c = json.loads(gains.dumps(lqr.design(veh, five, rm=rm)))["gears"]
+    assert all(c[g] == a[g] for g in ("1", "2", "3", "4")) and c["5"]["controller"] != a["5"]["controller"]
+
+
+#: the worst case the search found in 5th gear at 80 km/h: a small gap, a soft shaft, a hot engine
+CX_TIP_IN = {"body.M_v": 1379.13, "semi_axle.alpha_backlash": 0.016239, "semi_axle.k_l": 5012.18,
+             "semi_axle.k_r": 4800.0, "semi_axle.b_sma": 78.0, "tire.k_lin": 42857.5}
+
+
+def _tip_in_5th(veh, settings, rm, plant, t_engine):
+    """A 5 -> 80 N m tip-in in 5th at 80 km/h on H_M with ``plant`` applied: (backlash figures, event
+    indices at the step, command [N m])."""
+    scen = modified_scenario(load_scenario(scenario_path("tip_in_2nd")), 5, 80.0, {"inputs.t_engine": t_engine})
+    v = scen.apply_to(veh).model_copy_with(plant, label="test", key_prefix="")
+    P = build_params(v)
+    res = simulate(v, scen, controller=lqr.controller_from_gains(json.loads(gains.dumps(
+        lqr.design(veh, settings, rm=rm)))))
+    assert res.ok
+    return backlash_report(res, P, scen).figures(), event_indices(res.t, res["a_vehicle"], 1.0), res.u_command
+
+
+def test_fifth_gear_crosses_the_gap_below_the_impact_limit(veh, rm):
+    """The 5th-gear weights (controllers/settings/lqr.toml): at the search's worst tip-in the backlash
+    impact stays 10 % below the 3 rad/s limit, where the 1st-gear weights in every gear clunk harder
+    (their law pushes torque into the gap it reads as shaft twist)."""
+    raw = _raw_settings()
+    new, _, _ = _tip_in_5th(veh, raw, rm, CX_TIP_IN, 109.1)
+    old, _, _ = _tip_in_5th(veh, _uniform(raw), rm, CX_TIP_IN, 109.1)
+    assert new["bl_max_impact_speed"] <= 2.7 < old["bl_max_impact_speed"] - 0.3, (new, old)
+    assert new["bl_crossings"] == old["bl_crossings"] == 1
+
+
+def test_fifth_gear_does_not_overshoot_the_demand_after_a_large_gap(veh, rm):
+    """After a large gap (half gap 0.032 rad) the filter's twist estimate runs ahead of the shaft and the
+    law overshoots the 80 N m demand; with the 5th-gear weights it overshoots less than with the 1st-gear
+    weights in every gear, and the first shuffle swing stays within the requirement's 0.6 of the step."""
+    plant = {"semi_axle.alpha_backlash": 0.0323, "semi_axle.k_l": 6371.7, "semi_axle.k_r": 7075.7,
+             "semi_axle.b_sma": 45.8, "tire.k_lin": 34988.3, "body.M_v": 1384.4}
+    raw = _raw_settings()
+    _, e_new, u_new = _tip_in_5th(veh, raw, rm, plant, 83.8)
+    _, e_old, u_old = _tip_in_5th(veh, _uniform(raw), rm, plant, 83.8)
+    pp = lambda e: e["first_shuffle_pp"] / abs(e["delta"])
+    assert pp(e_new) < 0.6 and pp(e_new) < pp(e_old), (pp(e_new), pp(e_old))
+    assert u_new.max() < u_old.max()

@@ -26,7 +26,9 @@ augmented with the discrete integral of the tracking error e = T_ref - T_sma = -
 
     z = (eps, s, x_i),  z+ = A z + B dT,  A = [[Ad, 0], [-dt k, -dt b, 1]],  B = [Bd; 0].
 
-Q = q_s s^2 + q_e e^2 + q_i x_i^2, R = 1 / torque_max^2 (Bryson's rule, settings [lqr]);
+Q = q_s s^2 + q_e e^2 + q_i x_i^2, R = 1 / torque_max^2 (Bryson's rule, settings [lqr]; each maximum one
+value for every gear or five, one per gear: the step the driver's demand makes at the wheel, r times the
+engine's, shrinks with the gear, and so does the engine-side inertia that crosses the backlash gap alone);
 K = (R + B'PB)^-1 B'PA from the discrete Riccati equation (``control.dlqr``).
 
 **Kalman filter.**  x_e = (alpha_t, omega_e, omega_v, T_load): H_m with its load input made a

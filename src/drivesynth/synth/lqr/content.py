@@ -103,7 +103,7 @@ def gear_design(rm, g: int, st: LqrSettings) -> dict:
 
     dt = st.design.dt
     A, B, info = lqr_design_model(rm, g, dt)
-    Q, R = lqr_weights(st, info["k"], info["b"])
+    Q, R = lqr_weights(st, info["k"], info["b"], g)
     K, P, cl = control.dlqr(A, B, Q, R)
     K = np.asarray(K, float)
     P = np.asarray(P, float)

@@ -87,7 +87,7 @@ def lqr_design_model(rm, gear: int, dt: float):
     return A, B, {**info, "A_continuous": A2, "B_continuous": B2}
 
 
-def lqr_weights(st: LqrSettings, k: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+def lqr_weights(st: LqrSettings, k: float, b: float, gear: int) -> tuple[np.ndarray, np.ndarray]:
     """Q on z = (eps, s, x_i) and R on dT from the Bryson maxima of the [lqr] settings.
 
     Parameters
@@ -98,6 +98,8 @@ def lqr_weights(st: LqrSettings, k: float, b: float) -> tuple[np.ndarray, np.nda
         The gear's shaft stiffness [N m/rad].
     b : float
         The gear's shaft damping [N m s/rad].
+    gear : int
+        The forward gear 1..5 whose maxima apply (a maximum given as five values has one per gear).
 
     Returns
     -------
@@ -106,14 +108,15 @@ def lqr_weights(st: LqrSettings, k: float, b: float) -> tuple[np.ndarray, np.nda
     R : ndarray, (1, 1)
         1 / torque_max^2 [1/(N m)^2].
     """
-    q_s = 1.0 / st.lqr.twist_rate_max ** 2
-    q_e = 1.0 / st.lqr.error_max ** 2
-    q_i = 1.0 / st.lqr.integral_max ** 2
+    mx = st.lqr.maxima(gear)
+    q_s = 1.0 / mx["twist_rate_max"] ** 2
+    q_e = 1.0 / mx["error_max"] ** 2
+    q_i = 1.0 / mx["integral_max"] ** 2
     c_s = np.array([0.0, 1.0, 0.0])
     c_e = np.array([-k, -b, 0.0])        # e = T_ref - T_sma = -(k eps + b s)
     c_i = np.array([0.0, 0.0, 1.0])
     Q = q_s * np.outer(c_s, c_s) + q_e * np.outer(c_e, c_e) + q_i * np.outer(c_i, c_i)
-    R = np.array([[1.0 / st.lqr.torque_max ** 2]])
+    R = np.array([[1.0 / mx["torque_max"] ** 2]])
     return Q, R
 
 

@@ -14,8 +14,8 @@ from drivesynth.synth.common.settings import TipOutReserveSettings, as_settings,
 from drivesynth.synth.common.settings import default_settings_path as kind_settings_path
 from drivesynth.synth.lqr.layout import SETTINGS_REL
 
-__all__ = ["DesignSection", "KalmanSection", "LimitsSection", "LqrSection", "LqrSettings", "coerce_settings",
-           "default_settings_path", "load_settings", "load_settings_lqr"]
+__all__ = ["BRYSON_KEYS", "DesignSection", "KalmanSection", "LimitsSection", "LqrSection", "LqrSettings", "PerGear",
+           "coerce_settings", "default_settings_path", "load_settings", "load_settings_lqr"]
 
 GearNum = Annotated[int, Field(ge=1, le=5, strict=True)]
 
@@ -36,15 +36,63 @@ class DesignSection(SpecModel):
         return self
 
 
-class LqrSection(SpecModel):
-    """[lqr]: Bryson maxima (weight = 1 / max^2)."""
+def _positive(v) -> bool:
+    """A finite number > 0 (not a boolean)."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and bool(np.isfinite(v)) and v > 0
 
-    twist_rate_max: Pos = Field(description="the acceptable twist rate omega_e/r - omega_v in rad/s")
-    error_max: Pos = Field(description="the acceptable wheel-torque tracking error in N m")
-    integral_max: Pos = Field(description="the acceptable integral of the tracking error in N m s")
-    torque_max: Pos = Field(description="the acceptable engine-torque correction in N m")
+
+def _per_gear(v):
+    """A Bryson maximum: one positive number for every gear, or a list of five (gears 1..5)."""
+    if _positive(v):
+        return float(v)
+    if isinstance(v, (list, tuple)) and len(v) == 5:
+        for i, x in enumerate(v):
+            if not _positive(x):
+                raise problem("must be a positive number", "give {desc} as five positive numbers", got=x, key=i)
+        return tuple(float(x) for x in v)
+    raise problem("must be a positive number or a list of five (gears 1..5)",
+                  "give {desc} as one positive number or five", got=v)
+
+
+#: a Bryson maximum: one value for every gear, or five (gears 1..5)
+PerGear = Annotated[Any, AfterValidator(_per_gear)]
+
+#: the Bryson maxima of [lqr], each one value or one per gear 1..5
+BRYSON_KEYS = ("twist_rate_max", "error_max", "integral_max", "torque_max")
+
+
+class LqrSection(SpecModel):
+    """[lqr]: Bryson maxima (weight = 1 / max^2), each one value for every gear or five (gears 1..5)."""
+
+    twist_rate_max: PerGear = Field(
+        description="the acceptable twist rate omega_e/r - omega_v in rad/s (one value or five, gears 1..5)")
+    error_max: PerGear = Field(
+        description="the acceptable wheel-torque tracking error in N m (one value or five, gears 1..5)")
+    integral_max: PerGear = Field(
+        description="the acceptable integral of the tracking error in N m s (one value or five, gears 1..5)")
+    torque_max: PerGear = Field(
+        description="the acceptable engine-torque correction in N m (one value or five, gears 1..5)")
     anti_windup: Annotated[Num, Field(ge=0.0, le=1.0)] = Field(
         description="the anti-windup conditioning gain of the integrator (0 to 1)")
+
+    def maxima(self, gear: int) -> dict[str, float]:
+        """The Bryson maxima of one gear.
+
+        Parameters
+        ----------
+        gear : int
+            The forward gear 1..5.
+
+        Returns
+        -------
+        dict
+            ``twist_rate_max`` [rad/s], ``error_max`` [N m], ``integral_max`` [N m s], ``torque_max`` [N m].
+        """
+        out = {}
+        for key in BRYSON_KEYS:
+            v = getattr(self, key)
+            out[key] = float(v[gear - 1]) if isinstance(v, tuple) else float(v)
+        return out
 
 
 class KalmanSection(SpecModel):
