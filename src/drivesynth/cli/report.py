@@ -51,14 +51,17 @@ def add_parsers(sub) -> None:
     s.set_defaults(func=cmd_regress)
 
     s = sub.add_parser("report", help="write DIR/index.html: a self-contained verification report",
-                       description="Write a self-contained HTML report (plots embedded, nothing from the network) "
-                       "of the verification in DIR (its summary.json and indices.csv): requirements, index "
-                       "distributions per scenario class and controller, worst-case traces (re-simulated), "
-                       "backlash crossings, H_m vs H_M and energy residuals.")
+                       description="Write a self-contained HTML report (figure data embedded and drawn by the "
+                       "page's own inline script, nothing from the network) of the verification in DIR (its "
+                       "summary.json and indices.csv): requirements, index distributions per scenario class and "
+                       "controller, worst-case traces (re-simulated), backlash crossings, H_m vs H_M (kept in "
+                       "the user's cache folder per vehicle and code) and energy residuals.")
     s.add_argument("dir", metavar="DIR", help="folder with summary.json and indices.csv from drivesynth verify")
     s.add_argument("--campaign", metavar="CAMPAIGN",
                    help="campaign file to replay the worst cases from (default: the one summary.json names)")
-    s.add_argument("--no-compare", action="store_true", help="leave out the H_m vs H_M comparison (faster)")
+    s.add_argument("--no-compare", action="store_true",
+                   help="leave out the H_m vs H_M comparison (faster when it is not in the cache yet)")
     s.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes drawing the figures (default: all cores; the report is the same for any N)")
+                   help="processes running the worst cases' replays and the H_m vs H_M runs (default: all "
+                   "cores; the report is the same for any N)")
     s.set_defaults(func=cmd_report)

@@ -1,17 +1,18 @@
 """The report's sections drawn from the evidence of :mod:`drivesynth.verify.evidence`: the worst cases
 replayed (their traces and backlash crossings) and H_m against H_M.
 
-:func:`worst_block` and :func:`hm_section` are the units of work a process pool runs: functions of
-explicit, picklable arguments that ask verify for the evidence and draw it.
+:func:`worst_block` is the unit of work a process pool runs: a function of explicit, picklable arguments
+that asks verify to replay a case and returns its HTML (the figure as a spec the page draws).
+:func:`hm_section` draws the comparison :func:`~drivesynth.verify.evidence.model_agreement` returned.
 """
 
 from __future__ import annotations
 
 import math
 
-from drivesynth.report.figures import comparison_png, trace_figure
-from drivesynth.report.markup import anchor, esc, fmt, img, num
-from drivesynth.verify.evidence import case_evidence, model_agreement
+from drivesynth.report.figures import comparison_figure, trace_figure
+from drivesynth.report.markup import anchor, esc, figure, fmt, num
+from drivesynth.verify.evidence import case_evidence
 
 __all__ = ["hm_section", "section_worst", "worst_block"]
 
@@ -38,7 +39,7 @@ def section_worst(camp, futures) -> tuple[str, str, dict]:
            "10 Hz low-passed), the jerk (its derivative, the felt \"kick\"), engine and wheel speed, the "
            "semi-axle shaft torque with the engine torque, the clutch state and the backlash state (Free = "
            "the gear teeth are in the gap, no torque is transmitted; each Free -> Coupled transition is an "
-           "impact).</p>"]
+           "impact). Point at a figure to read every channel at that time.</p>"]
     bl = ['<h2 id="backlash">5. Backlash crossings of the worst cases</h2>',
           '<p class="explain">A <i>crossing</i> is a traversal of the backlash gap from one flank to the '
           "other; its impact speed (relative speed at contact) makes the clunk. The requirement is at most "
@@ -126,21 +127,19 @@ def worst_block(camp, cid, reqs, stored_row=None):
               "<b>Replayed indices differ from indices.csv (the code or the specs changed since the "
               "run).</b>" if same is False else "") + "</p>",
            _figures_text(r),
-           img(trace_figure(ev, f"{cid}: {r['controller']} on {r['scenario']}"), f"traces of {cid}")]
+           figure(trace_figure(ev, f"{cid}: {r['controller']} on {r['scenario']}"), f"traces of {cid}")]
     return out, _crossing_rows(cid, ev.crossings), (cid, ev.energy)
 
 
-def hm_section(vehicle, dir_, compare_models: bool) -> str:
+def hm_section(agreement, why_not: str | None = None) -> str:
     """Section 6: H_m against H_M (shuffle frequency and damping per gear, three manoeuvres on both).
 
     Parameters
     ----------
-    vehicle : Vehicle or None
-        The campaign's vehicle (None: the campaign file was not found).
-    dir_ : path
-        The report folder (for the figures' temporary files).
-    compare_models : bool
-        False: the section says it was left out.
+    agreement : drivesynth.verify.evidence.Agreement or None
+        The comparison (None: left out, ``why_not`` says why).
+    why_not : str, optional
+        HTML of the sentence shown instead of the comparison.
 
     Returns
     -------
@@ -153,14 +152,10 @@ def hm_section(vehicle, dir_, compare_models: bool) -> str:
            "models are: the shuffle (driveline oscillation) frequency and damping per gear, and three "
            "manoeuvres simulated on both (H_M solid, H_m dashed). Small differences mean the design model "
            "is trustworthy.</p>"]
-    if not compare_models:
-        out.append("<p>Left out (<code>--no-compare</code>).</p>")
+    if agreement is None:
+        out.append(f"<p>{why_not or 'Left out.'}</p>")
         return "\n".join(out)
-    if vehicle is None:
-        out.append("<p>The campaign file was not found: vehicle unknown.</p>")
-        return "\n".join(out)
-    agr = model_agreement(vehicle)
-    cmp = agr.figures
+    cmp = agreement.figures
     out.append("<table><tr><th>gear</th><th>H_m f_d [Hz]</th><th>H_m ζ</th><th>H_M f_d [Hz]</th><th>H_M ζ</th>"
                "<th>frequency error</th></tr>")
     for r in cmp["shuffle"]:
@@ -173,12 +168,15 @@ def hm_section(vehicle, dir_, compare_models: bool) -> str:
     out.append("<p>Targets: " + ", ".join(f"{esc(k)} <b class=\"{'pass' if v['met'] else 'fail'}\">"
                                           f"{'met' if v['met'] else 'missed'}</b>" for k, v in cmp["targets"].items())
                + "</p>")
-    for name, (hM, hm, ht) in agr.traces.items():
+    for name, (hM, hm, ht) in agreement.traces.items():
         s = cmp["scenarios"][name]
-        b64 = comparison_png(hM, hm, ht, dir_)
         ss = s["steady_state"]["v_rel_error"]
         out.append(f"<h3>{esc(name)}</h3><p class=\"small\">{esc(s.get('description') or '')} Steady-state speed "
                    f"error {100 * ss:+.3f} %, engine speed difference rms {fmt(s['engine_speed_rpm_diff']['rms'])} "
                    "rpm.</p>")
-        out.append(img(b64, f"H_m vs H_M on {name}", "900px"))
+        out.append(figure(comparison_figure(hM, hm, ht), f"H_m vs H_M on {name}", "1000px"))
+    src = ("run for this report" if agreement.origin == "computed" else
+           f"reused from <code>{esc(agreement.origin)}</code>: the same vehicle, scenarios and code gave it "
+           "earlier (the comparison depends on nothing else; delete the file to run it again)")
+    out.append(f'<p class="small">The comparison was {src}.</p>')
     return "\n".join(out)

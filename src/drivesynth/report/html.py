@@ -3,9 +3,10 @@
     from drivesynth.report.html import write_report
     write_report("reports/ci")          # reads summary.json and indices.csv, writes index.html
 
-Everything is in the one file: plots are PNGs (matplotlib, Agg) embedded as
-base64 ``data:`` URIs, the style sheet is inline, nothing is loaded from the
-network.  Sections: what was verified (vehicle, controllers, hashes,
+Everything is in the one file: each figure is its data, embedded as JSON
+(:mod:`drivesynth.report.figures`), and the page's own inline script draws it
+when the page is opened (:mod:`drivesynth.report.script`); the style sheet is
+inline, nothing is loaded from the network.  Sections: what was verified (vehicle, controllers, hashes,
 version), the requirement table (each worst case links to its traces), the
 distribution of every index per scenario class with the controllers side by
 side, the worst cases re-simulated (replayed from their seed and
@@ -15,8 +16,11 @@ the energy residuals.
 This module assembles the page; the sections are drawn by
 :mod:`drivesynth.report.sections` (from summary.json and indices.csv) and
 :mod:`drivesynth.report.evidence` (from what :mod:`drivesynth.verify.evidence`
-replays), the figures by :mod:`drivesynth.report.figures`, on the process
-pool of :mod:`drivesynth.report.pool`.
+replays).  The only slow pieces are simulations, the worst cases' replays and
+the H_m-vs-H_M runs: they run on the process pool of
+:mod:`drivesynth.report.pool` (and the comparison, which depends on the
+vehicle alone, is kept in the user's cache folder by
+:func:`~drivesynth.verify.evidence.model_agreement`).
 
 The file is written atomically (temporary file in DIR, then rename): a run
 that fails or is interrupted leaves the previous ``index.html`` as it was.
@@ -33,8 +37,9 @@ from drivesynth.base.io import atomic_write_text
 from drivesynth.report.evidence import hm_section, section_worst, worst_block
 from drivesynth.report.markup import CSS, esc, fmt
 from drivesynth.report.pool import Done, fork_pool, submitter
+from drivesynth.report.script import SCRIPT
 from drivesynth.report.sections import section_distributions, section_energy, section_header, section_requirements
-from drivesynth.verify.evidence import worst_cases
+from drivesynth.verify.evidence import model_agreement, worst_cases
 from drivesynth.verify.run import as_campaign, read_indices_csv
 
 __all__ = ["build_report", "write_report"]
@@ -76,10 +81,10 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     campaign : Campaign or path, optional
         The campaign to replay the worst cases from (default: the file summary.json names).
     compare_models : bool
-        Draw section 6, H_m against H_M (False: left out, faster).
+        Draw section 6, H_m against H_M (False: left out, faster when it is not cached).
     workers : int, optional
-        Processes drawing the figures (box plots, replayed worst cases, the H_m comparison); default all
-        cores, 1 draws them here.  The text is the same for any number.
+        Processes running the simulations (replayed worst cases, the H_m comparison); default all
+        cores, 1 runs them here.  The text is the same for any number.
 
     Returns
     -------
@@ -92,25 +97,26 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     camp = _campaign(summary, campaign)
     by_id = {r["case_id"]: r for r in rows}
     worst = [(cid, reqs, by_id.get(cid)) for cid, reqs in worst_cases(summary).items()] if camp is not None else []
+    compare = compare_models and camp is not None
     pool = None
     try:
-        # the first worst case here, before any fork: it loads the compiled simulator and matplotlib once, and
-        # the workers inherit them (a cold worker spends 3 s on that, seven times a worst case's replay)
+        # the first worst case here, before any fork: it loads the compiled simulator once, and the
+        # workers inherit it (a cold worker spends seconds on that, many times a worst case's replay)
         worst_f = [Done(worst_block(camp, *worst[0]))] if worst else []
-        pool = fork_pool(workers, n_tasks=len(worst) + 40)
+        pool = fork_pool(workers, n_tasks=len(worst) + (3 if compare else 0))
         submit = submitter(pool)
-        # the longest tasks go out first (the H_m comparison, the re-simulated worst cases), the box plots
-        # after them; each section then collects its results in order
-        hm = submit(hm_section, camp.vehicle if camp is not None else None, dir_, compare_models)
         worst_f += [submit(worst_block, camp, *w) for w in worst[1:]]
-        parts = [section_header(summary, camp), section_requirements(summary),
-                 section_distributions(summary, rows, submit)]
+        # sections 1-3 here while the pool replays
+        parts = [section_header(summary, camp), section_requirements(summary), section_distributions(summary, rows)]
+        # the comparison (cached, or its scenarios on the pool after the replays)
+        agreement = model_agreement(camp.vehicle, submit if pool is not None else None) if compare else None
         worst_html, bl, energy = section_worst(camp, worst_f)
-        hm_html = hm.result()
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    parts += [worst_html, bl, hm_html, section_energy(summary, rows, energy)]
+    why_not = ("Left out (<code>--no-compare</code>)." if not compare_models else
+               "The campaign file was not found: vehicle unknown.")
+    parts += [worst_html, bl, hm_section(agreement, why_not), section_energy(summary, rows, energy)]
     run = summary.get("run") or {}
     parts.append(f'<hr><p class="small">Written by drivesynth report from {esc(dir_ / "summary.json")} and '
                  f"{esc(dir_ / 'indices.csv')} (verification wall time {fmt(run.get('wall_s'), 3)} s; report "
@@ -119,7 +125,9 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     name = summary["campaign"]["name"]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>drivesynth verification: {esc(name)}</title><style>{CSS}</style></head><body>\n"
-            + "\n".join(parts) + "\n</body></html>\n")
+            "<noscript><p><b>The figures of this report are drawn by its own script (inline, nothing is "
+            "loaded): allow JavaScript for this page to see them.</b></p></noscript>\n"
+            + "\n".join(parts) + f"\n<script>{SCRIPT}</script>\n</body></html>\n")
 
 
 def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None,

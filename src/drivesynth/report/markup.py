@@ -1,13 +1,14 @@
-"""Small HTML pieces of the report: escaping, number formatting, anchors, embedded images, the style sheet."""
+"""Small HTML pieces of the report: escaping, number formatting, anchors, embedded figures, the style sheet."""
 
 from __future__ import annotations
 
 import hashlib
 import html
+import json
 import math
 from pathlib import Path
 
-__all__ = ["CSS", "anchor", "esc", "fmt", "img", "num", "sha256"]
+__all__ = ["CSS", "anchor", "esc", "figure", "fmt", "num", "sha256"]
 
 CSS = """
 body{font-family:DejaVu Sans,Arial,sans-serif;margin:24px auto;max-width:1300px;color:#222;line-height:1.4}
@@ -19,13 +20,34 @@ th{background:#eef1f4} td.num{white-space:nowrap;text-align:right;font-family:De
 .pass{background:#dff3df;font-weight:bold;color:#185018} .fail{background:#f8d7d7;font-weight:bold;color:#801818}
 .no_cases{background:#eee} .badge{display:inline-block;padding:2px 10px;border-radius:4px;font-size:18px}
 code{background:#f0f0f0;padding:0 3px;font-size:12px} .small{font-size:12px;color:#555}
-nav a{margin-right:14px}
+nav a{margin-right:14px} div.wide{overflow-x:auto}
+td .cx{white-space:normal;word-break:break-all;text-align:left;font-size:11px;min-width:12em}
+div.fig{position:relative;width:100%;margin:4px 0 10px} div.fig canvas{display:block}
+div.fig .cur{position:absolute;width:1px;background:rgba(0,0,0,.5);pointer-events:none;display:none}
+div.fig .readout{font-size:11px;color:#333;min-height:15px;font-family:DejaVu Sans Mono,monospace;white-space:normal}
 """
 
 
-def img(b64: str, alt: str, width: str = "100%") -> str:
-    """An ``<img>`` of a base64 PNG, embedded as a ``data:`` URI (``width``: its CSS max-width)."""
-    return f'<img alt="{html.escape(alt)}" style="max-width:{width}" src="data:image/png;base64,{b64}">'
+def figure(spec: dict, alt: str, width: str = "100%") -> str:
+    """A figure the page's script draws (:mod:`drivesynth.report.script`): its spec embedded as JSON.
+
+    Parameters
+    ----------
+    spec : dict
+        A figure spec of :mod:`drivesynth.report.figures` (finite numbers only).
+    alt : str
+        What the figure shows (its accessible name).
+    width : str
+        Its CSS max-width.
+
+    Returns
+    -------
+    str
+        A ``<div class="fig">`` holding a ``<script type="application/json">`` with the spec.
+    """
+    data = json.dumps(spec, separators=(",", ":"), allow_nan=False, ensure_ascii=False).replace("<", "\\u003c")
+    return (f'<div class="fig" role="img" aria-label="{html.escape(alt)}" style="max-width:{width}">'
+            f'<script type="application/json">{data}</script></div>')
 
 
 def esc(x) -> str:

@@ -1,8 +1,9 @@
-"""The process pool that draws the report's figures, or the stand-in that draws them at once.
+"""The process pool that runs the report's simulations (replays, H_m comparison), or the stand-in that
+runs them at once.
 
-The pool forks (its workers start warm: they inherit the compiled simulator, matplotlib and whatever the
-parent has loaded), and every task is a module-level function of explicit, picklable arguments: nothing a
-task needs is passed through module state.
+The pool forks (its workers start warm: they inherit the compiled simulator and whatever the parent has
+loaded), and every task is a module-level function of explicit, picklable arguments: nothing a task needs
+is passed through module state.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
 from drivesynth.base.parallel import default_workers, start_method
-from drivesynth.report.plots import pyplot
 
 __all__ = ["Done", "fork_pool", "submitter"]
 
@@ -28,7 +28,7 @@ class Done:
 
 
 def fork_pool(workers: int | None, n_tasks: int) -> ProcessPoolExecutor | None:
-    """A fork-based process pool for the figures, or None.
+    """A fork-based process pool for the report's simulations, or None.
 
     Parameters
     ----------
@@ -46,7 +46,6 @@ def fork_pool(workers: int | None, n_tasks: int) -> ProcessPoolExecutor | None:
     n = min(default_workers() if workers is None else int(workers), n_tasks)
     if n <= 1 or start_method() != "fork":
         return None
-    pyplot()          # imported once here: the forked workers inherit it
     return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
 
 

@@ -1,24 +1,24 @@
 """The report's sections drawn from ``summary.json`` and ``indices.csv``: what was verified, the
 requirements, the distribution of every index and the energy residuals.
 
-Each ``section_*`` function returns the HTML of its section.  :func:`dist_block` is the unit of work of
-the distributions section: a function of explicit, picklable arguments, so that a process pool can draw
-the box plots.
+Each ``section_*`` function returns the HTML of its section; its figures are specs the page draws
+(:mod:`drivesynth.report.figures`), so a section costs milliseconds.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from drivesynth import __version__
 from drivesynth.report.figures import boxplot_index, energy_figure
-from drivesynth.report.markup import anchor, esc, fmt, img, num, sha256
-from drivesynth.report.pool import submitter
+from drivesynth.report.markup import anchor, esc, figure, fmt, sha256
 from drivesynth.verify.cases import INDEX_KEYS, Context
 from drivesynth.verify.catalogue import describe, unit
 
 __all__ = [
     "FEATURED",
+    "column",
     "controller_matrix",
     "controller_order",
     "dist_block",
@@ -122,6 +122,11 @@ def section_requirements(summary) -> str:
     """Section 2: one row per requirement (verdict, worst value, limit, margin, worst case), then the
     requirements judged per controller (:func:`controller_matrix`).
 
+    When the summary has them, the table also shows the normalised worst margin of the sampled cases
+    (``sampling_margin``) and the worst-case search's result (``search``: its worst normalised margin and
+    runs, its counterexamples), with a line on the search itself (``summary["falsification"]``); a summary
+    without them gets the table without those columns.
+
     Parameters
     ----------
     summary : dict
@@ -132,6 +137,11 @@ def section_requirements(summary) -> str:
     str
         HTML.
     """
+    reqs = summary.get("requirements", [])
+    sampling = any("sampling_margin" in r for r in reqs)
+    search = any(isinstance(r.get("search"), dict) for r in reqs)
+    extra_head = (("<th>worst margin (sampling)</th>" if sampling else "")
+                  + ("<th>worst margin (search)</th><th>search runs</th>" if search else ""))
     out = ['<h2 id="req">2. Requirements</h2>',
            '<p class="explain">One row per requirement. <b>limit</b>: the index must stay below (&le;) or above '
            "(&ge;) this value in every case the requirement applies to (scenario classes, controllers). "
@@ -139,27 +149,60 @@ def section_requirements(summary) -> str:
            "limit (positive = passes). <b>P(violation) &le;</b>: how sure the verdict is: the 95 % "
            "Clopper-Pearson upper bound on the probability that a case drawn as the campaign draws them "
            "violates the requirement (100 clean cases bound it at 2.95 %). The worst case links to its "
-           "re-simulated traces below; the command replays it alone.</p>",
-           "<table><tr><th>requirement</th><th>what</th><th>index</th><th>applies to</th><th>verdict</th>"
+           "re-simulated traces below; the command replays it alone."
+           + (" <b>worst margin (sampling)</b>: the sampled worst case's margin normalised by the limit "
+              "(margin / |limit|; the margin itself for a zero limit)." if sampling else "")
+           + (" <b>worst margin (search)</b>: the smallest normalised margin a search over the campaign's "
+              "parameter ranges found (negative = it found a violation, whose counterexample files are "
+              "listed); <b>search runs</b>: the simulations the search spent on the requirement. A "
+              "requirement passes only if neither the sampled cases nor the search violate it." if search else "")
+           + "</p>",
+           '<div class="wide"><table><tr><th>requirement</th><th>what</th><th>index</th><th>applies to</th>'
+           "<th>verdict</th>"
            "<th>cases</th><th>failed</th><th>worst</th><th>limit</th><th>margin</th><th>P(violation) &le;</th>"
-           "<th>worst case</th></tr>"]
-    for r in summary.get("requirements", []):
+           f"{extra_head}<th>worst case</th></tr>"]
+    for r in reqs:
         lim = f"{'&le;' if r['sense'] == 'max' else '&ge;'} {fmt(r['threshold'])}"
         wc = r.get("worst_case")
         wcs = (f'<a href="#{anchor(wc["case_id"])}">{esc(wc["case_id"])}</a><br>'
                f'<span class="small"><code>{esc(wc.get("replay", ""))}</code></span>') if wc else "–"
         cls = r["classes"] if isinstance(r["classes"], str) else ", ".join(r["classes"])
         ctl = r["controllers"] if isinstance(r["controllers"], str) else ", ".join(r["controllers"])
+        extra = (f'<td class="num">{fmt(r.get("sampling_margin"))}</td>' if sampling else "") + (
+            _search_cells(r.get("search")) if search else "")
         out.append(f'<tr id="req-{esc(r["id"])}"><td><b>{esc(r["id"])}</b></td><td>{esc(r.get("description", ""))}</td>'
                    f"<td><code>{esc(r['index'])}</code></td><td>{esc(cls)}; {esc(ctl)}</td>"
                    f'<td class="{esc(r["verdict"])}">{esc(r["verdict"])}</td><td class="num">{r["n_cases"]}</td>'
                    f'<td class="num">{r["n_failed"]}</td><td class="num">{fmt(r.get("worst_value"))}</td>'
                    f'<td class="num">{lim}</td><td class="num">{fmt(r.get("margin"))}</td>'
-                   f'<td class="num">{_percent(r.get("p_violation_upper"))}</td><td>{wcs}</td></tr>')
-    out.append("</table>")
+                   f'<td class="num">{_percent(r.get("p_violation_upper"))}</td>{extra}<td>{wcs}</td></tr>')
+    out.append("</table></div>")
+    out.append(_search_note(summary.get("falsification")))
     out.append(_thin_points(summary))
     out.append(controller_matrix(summary))
     return "\n".join(out)
+
+
+def _search_cells(s) -> str:
+    """The "worst margin (search)" and "search runs" cells of a requirement (dashes without a search)."""
+    if not isinstance(s, dict):
+        return '<td class="num">–</td><td class="num">–</td>'
+    cx = s.get("counterexamples") or []
+    files = "".join(f'<div class="cx"><code>{esc(c)}</code></div>' for c in cx)
+    cls = ' fail' if s.get("violated") else ""
+    note = " violated" if s.get("violated") else ""
+    return (f'<td class="num{cls}">{fmt(s.get("worst_margin"))}{note}{files}</td>'
+            f'<td class="num">{fmt(s.get("runs"))}</td>')
+
+
+def _search_note(f) -> str:
+    """A line on the worst-case search of ``summary["falsification"]`` ("" without one)."""
+    if not isinstance(f, dict) or "method" not in f:
+        return ""
+    viol = f" ({f['n_violated']} with a violation)" if f.get("n_violated") else ""
+    return (f'<p class="small">Worst-case search: {esc(f.get("method"))}, seed {esc(f.get("seed"))}, budget '
+            f"{esc(f.get('budget'))} runs per target, {esc(f.get('runs'))} runs over {esc(f.get('n_targets'))} "
+            f"targets{viol}.</p>")
 
 
 def _percent(p) -> str:
@@ -210,7 +253,7 @@ def controller_matrix(summary) -> str:
     return "\n".join(out)
 
 
-def section_distributions(summary, rows, submit=None) -> str:
+def section_distributions(summary, rows) -> str:
     """Section 3: the box plots of every index per scenario class (:func:`dist_block` for each).
 
     Parameters
@@ -219,16 +262,12 @@ def section_distributions(summary, rows, submit=None) -> str:
         The ``summary.json`` (its requirements give the limit lines).
     rows : sequence of dict
         The rows of ``indices.csv``.
-    submit : callable, optional
-        ``submit(fn, *args)`` -> an object with ``.result()`` (:func:`~drivesynth.report.pool.submitter`);
-        default: each box plot drawn at once.
 
     Returns
     -------
     str
         HTML.
     """
-    submit = submitter(None) if submit is None else submit
     classes = sorted({r["class"] for r in rows})
     ctrls = controller_order(rows)
     req_lines: dict[str, list] = {}
@@ -242,16 +281,19 @@ def section_distributions(summary, rows, submit=None) -> str:
            "the index has values (the shift and launch indices on the shifts and launches). "
            "The box spans the middle half of the cases, the line is the median, whiskers and dots show the "
            "spread and outliers. Dashed red lines are requirement limits on that index (a limit may apply "
-           "only to some classes or controllers, see the table above). Indices with the same value in every "
-           "case are listed at the end.</p>"]
+           "only to some classes or controllers, see the table above). Point at a box for its numbers (cases, "
+           "median, quartiles, whiskers, outliers). Indices with the same value in every case are listed at "
+           "the end.</p>"]
     keys = [k for k in FEATURED if k in INDEX_KEYS] + [k for k in INDEX_KEYS if k not in FEATURED]
-    samples = {k: [(r["class"], r["controller"], num(r.get(k))) for r in rows] for k in keys}
+    where: dict = {}
+    for i, r in enumerate(rows):
+        where.setdefault((r["class"], r["controller"]), []).append(i)
+    where = {g: np.asarray(ix) for g, ix in where.items()}
     const = []
-    blocks = [f.result() for f in [submit(dist_block, k, samples[k], classes, ctrls, req_lines.get(k, []))
-                                   for k in keys]]
-    for k, b in zip(keys, blocks):
+    for k in keys:
+        v = column(rows, k)
+        b = dist_block(k, {g: v[ix] for g, ix in where.items()}, classes, ctrls, req_lines.get(k, []))
         if b is None:
-            v = np.array([s[2] for s in samples[k]])
             fin = v[np.isfinite(v)]
             const.append(f"{k} = {fmt(float(fin[0])) if fin.size else 'nan'}")
         else:
@@ -261,15 +303,20 @@ def section_distributions(summary, rows, submit=None) -> str:
     return "\n".join(out)
 
 
-def dist_block(key, samples, classes, ctrls, req_lines) -> str | None:
+def column(rows, key) -> np.ndarray:
+    """One column of the rows as floats (NaN where a cell is empty or not a number)."""
+    return pd.to_numeric(pd.Series([r.get(key) for r in rows], dtype=object), errors="coerce").to_numpy(float)
+
+
+def dist_block(key, groups, classes, ctrls, req_lines) -> str | None:
     """The heading, explanation and box plot of one index.
 
     Parameters
     ----------
     key : str
         The index.
-    samples : sequence of (str, str, float)
-        (scenario class, controller, value in the index's unit) of every case.
+    groups : dict
+        (scenario class, controller) -> the values of its cases (the index's unit; NaN for none).
     classes, ctrls, req_lines
         As :func:`~drivesynth.report.figures.boxplot_index` takes them.
 
@@ -278,7 +325,7 @@ def dist_block(key, samples, classes, ctrls, req_lines) -> str | None:
     str or None
         HTML; None when the index has the same value in every case (nothing to plot).
     """
-    v = np.array([s[2] for s in samples])
+    v = np.concatenate(list(groups.values())) if groups else np.array([])
     fin = v[np.isfinite(v)]
     if fin.size == 0 or np.all(fin == fin[0]):
         return None
@@ -287,7 +334,7 @@ def dist_block(key, samples, classes, ctrls, req_lines) -> str | None:
     text = describe(key)
     if text:
         out.append(f'<p class="small">{esc(text)}</p>')
-    out.append(img(boxplot_index(samples, key, classes, ctrls, req_lines), f"distribution of {key}"))
+    out.append(figure(boxplot_index(groups, key, classes, ctrls, req_lines), f"distribution of {key}"))
     return "\n".join(out)
 
 
@@ -314,7 +361,7 @@ def section_energy(summary, rows, energy) -> str:
            "of the tyre, slope and friction losses. The residual is the relative imbalance; values near "
            "1e-9 mean the integration is accurate, the requirement <code>energy_balance</code> allows 1e-6.</p>"]
     classes = sorted({r["class"] for r in rows})
-    out.append(img(energy_figure(rows, classes, controller_order(rows)), "energy residuals"))
+    out.append(figure(energy_figure(rows, classes, controller_order(rows)), "energy residuals"))
     st = (summary.get("indices") or {}).get("energy_residual", {})
     out.append(f"<p>Over all {st.get('n')} cases: max {fmt(st.get('max'))}, median {fmt(st.get('p50'))}.</p>")
     if energy:

@@ -11,6 +11,14 @@ equal the stored ones.  :func:`model_agreement` runs the H_m-vs-H_M comparison o
 :func:`drivesynth.verify.agreement.compare` and returns its figures with the traces of each scenario.
 Everything returned is picklable and holds no simulator object, so a process pool can send it back.
 
+The comparison depends on the vehicle alone (not on the controllers or the campaign), and it is the
+slowest piece of evidence (H_m runs on the reference event driver).  :func:`model_agreement` therefore
+runs its scenarios as separate tasks (:func:`agreement_part`, on a process pool when given one) and keeps
+its result in the user's cache folder (``$XDG_CACHE_HOME/drivesynth/agreement/``, default
+``~/.cache``) under a key of everything it is made of (:func:`agreement_key`: the vehicle's and the
+scenarios' content, the source of every stage it runs and the numeric libraries' versions).  A hit is
+the same object a fresh run returns; delete the folder to force a fresh run.
+
 The campaign's context and case list are cached per process (:func:`prepared`), keyed by the content of
 the campaign (:func:`campaign_key`): replaying several cases of one campaign expands it once.
 """
@@ -20,23 +28,34 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import pickle
+import platform
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from drivesynth.base.io import atomic_write
+from drivesynth.reduction import reduce
+from drivesynth.spec import load_scenario, scenario_path
 from drivesynth.spec.campaign import Campaign
-from drivesynth.verify.agreement import compare
+from drivesynth.verify.agreement import SCENARIOS, compare, targets
 from drivesynth.verify.backlash import Crossing
 from drivesynth.verify.cases import Case, Context, expand, find_case, run_case
 
 __all__ = [
+    "AGREEMENT_CACHE_MAX",
     "AGREEMENT_CHANNELS",
     "Agreement",
     "CASE_CHANNELS",
     "CaseEvidence",
     "SAME_KEYS",
     "Trace",
+    "agreement_cache_dir",
+    "agreement_key",
+    "agreement_part",
     "campaign_key",
     "case_evidence",
     "model_agreement",
@@ -142,6 +161,8 @@ class Agreement:
 
     figures: dict
     traces: dict
+    #: Where it came from: "computed" in this process, or the cache file it was read from.
+    origin: str = field(default="computed", compare=False)
 
 
 def worst_cases(summary: dict) -> dict[str, list[str]]:
@@ -279,22 +300,147 @@ def case_evidence(campaign: Campaign, case_id: str, stored_row: dict | None = No
                         energy=cr.result.energy.as_dict(), same=same_indices(stored_row, cr.row))
 
 
-def model_agreement(vehicle) -> Agreement:
+#: The source the comparison is made of (any change there makes a fresh run): the stages below verify,
+#: the comparison itself and this module (its Trace).
+_AGREEMENT_SOURCES = ("base", "spec", "models", "sim", "reduction", "verify/agreement.py", "verify/evidence.py")
+_PKG = Path(__file__).resolve().parents[1]
+_DEFAULT = object()
+#: The most comparisons the cache folder keeps (the least recently used go first; each is about 2 MB).
+AGREEMENT_CACHE_MAX = 8
+
+
+def agreement_cache_dir() -> Path:
+    """The folder :func:`model_agreement` keeps its results in: ``$XDG_CACHE_HOME/drivesynth/agreement``
+    (``~/.cache`` when the variable is not set)."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "drivesynth" / "agreement"
+
+
+def agreement_key(vehicle, scenarios=SCENARIOS) -> str:
+    """A digest of everything the H_m-vs-H_M comparison of ``vehicle`` is made of.
+
+    Parameters
+    ----------
+    vehicle : drivesynth.spec.vehicle.Vehicle
+    scenarios : sequence of str
+        The comparison scenarios (names in ``specs/scenarios``).
+
+    Returns
+    -------
+    str
+        The sha256 (hex) of the vehicle's and the scenarios' content (spec hashes), the source files of
+        what the comparison runs (the stages below verify, :mod:`drivesynth.verify.agreement` and this
+        module) and the versions of Python, numpy, scipy and numba: different whenever any of them changed.
+    """
+    import numba
+    import scipy
+
+    h = hashlib.sha256()
+    parts = [vehicle.spec_hash, [(n, load_scenario(scenario_path(n)).spec_hash) for n in scenarios],
+             platform.python_version(), np.__version__, scipy.__version__, numba.__version__]
+    h.update(json.dumps(parts).encode("utf-8"))
+    for src in _AGREEMENT_SOURCES:
+        p = _PKG / src
+        for f in (sorted(p.rglob("*.py")) if p.is_dir() else [p]):
+            h.update(str(f.relative_to(_PKG)).encode("utf-8"))
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _read_cached(path: Path) -> Agreement | None:
+    """The Agreement stored at ``path``, or None (missing, unreadable or not one)."""
+    try:
+        with open(path, "rb") as f:
+            agr = pickle.load(f)
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError, ValueError):
+        return None
+    if not isinstance(agr, Agreement):
+        return None
+    try:
+        os.utime(path)          # recently used: the last to be pruned
+    except OSError:
+        pass
+    return Agreement(agr.figures, agr.traces, origin=str(path))
+
+
+def _write_cached(path: Path, agr: Agreement) -> None:
+    """Store ``agr`` at ``path`` (atomic) and prune the folder to :data:`AGREEMENT_CACHE_MAX` files; a folder
+    that cannot be written is skipped."""
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            pickle.dump(Agreement(agr.figures, agr.traces), f, protocol=pickle.HIGHEST_PROTOCOL)
+
+    try:
+        atomic_write(path, write, suffix=".tmp", make_parents=True)
+        old = sorted(path.parent.glob("*.pkl"), key=lambda p: p.stat().st_mtime, reverse=True)
+        for p in old[AGREEMENT_CACHE_MAX:]:
+            p.unlink()
+    except OSError:
+        pass
+
+
+def agreement_part(vehicle, rm, scenario: str) -> tuple[dict, tuple]:
+    """One scenario of the comparison: H_M, H_m and H_m with H_M's friction table on it.
+
+    Parameters
+    ----------
+    vehicle : drivesynth.spec.vehicle.Vehicle
+    rm : drivesynth.models.reduced.ReducedModel
+        The vehicle's reduced model (``reduce(vehicle)``).
+    scenario : str
+        A comparison scenario's name.
+
+    Returns
+    -------
+    (dict, tuple)
+        Its figures as :func:`~drivesynth.verify.agreement.compare` gives them under ``scenarios`` and its
+        traces ``(H_M, H_m, H_m with H_M's friction table)`` (:data:`AGREEMENT_CHANNELS`).
+    """
+    cmp = compare(vehicle, rm, (scenario,), keep_results=True)
+    runs = cmp.pop("_results")[scenario]
+    return cmp["scenarios"][scenario], tuple(None if r is None else Trace.of(r, AGREEMENT_CHANNELS) for r in runs)
+
+
+def model_agreement(vehicle, submit=None, cache_dir=_DEFAULT) -> Agreement:
     """H_m against H_M on the comparison scenarios of :mod:`drivesynth.verify.agreement`.
+
+    The same figures and traces as :func:`~drivesynth.verify.agreement.compare` on the whole set: each
+    scenario's runs are independent, so they run as separate tasks and are put together in the order of
+    :data:`~drivesynth.verify.agreement.SCENARIOS`.
 
     Parameters
     ----------
     vehicle : drivesynth.spec.vehicle.Vehicle
         The vehicle; its reduced model is derived here.
+    submit : callable, optional
+        ``submit(fn, *args)`` -> an object with ``.result()`` (a process pool's ``submit``): runs the
+        scenarios (:func:`agreement_part`); default: one after the other here.
+    cache_dir : path or None, optional
+        Where results are kept by :func:`agreement_key` (default :func:`agreement_cache_dir`; None: no
+        cache, always a fresh run).
 
     Returns
     -------
     Agreement
-        The comparison's figures (frequencies in Hz, errors relative) and the traces of each scenario.
+        The comparison's figures (frequencies in Hz, errors relative) and the traces of each scenario;
+        ``origin`` says whether it was computed here or read from the cache.
     """
-    # imported here: it loads the reduction (H_m, about 1 s), needed only when the comparison is asked for
-    cmp = compare(vehicle, keep_results=True)
-    results = cmp.pop("_results")
-    traces = {name: tuple(None if r is None else Trace.of(r, AGREEMENT_CHANNELS) for r in runs)
-              for name, runs in results.items()}
-    return Agreement(cmp, traces)
+    cache_dir = agreement_cache_dir() if cache_dir is _DEFAULT else cache_dir
+    path = None
+    if cache_dir is not None:
+        path = Path(cache_dir) / f"{agreement_key(vehicle)}.pkl"
+        hit = _read_cached(path)
+        if hit is not None:
+            return hit
+    rm = reduce(vehicle)
+    futures = [(name, submit(agreement_part, vehicle, rm, name) if submit is not None
+                else None) for name in SCENARIOS]
+    cmp = compare(vehicle, rm, ())         # the vehicle's rows: shuffle per gear, b_method
+    traces = {}
+    for name, fut in futures:
+        cmp["scenarios"][name], traces[name] = (fut.result() if fut is not None
+                                                else agreement_part(vehicle, rm, name))
+    cmp["targets"] = targets(cmp)
+    agr = Agreement(cmp, traces)
+    if path is not None:
+        _write_cached(path, agr)
+    return agr
