@@ -162,7 +162,7 @@ def dompc_times(ctrl, recs, max_steps):
         m = MPC(model)
         m.set_param(n_horizon=q.N, t_step=s.horizon.dt, store_full_solution=False,
                     nlpsol_opts={"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"})
-        stage = w.shaft_torque * (zT - zref) ** 2 + w.twist_rate * zs ** 2
+        stage = w.shaft_torque * (zT - zref) ** 2 + w.twist_rate_of(g) * zs ** 2
         # do-mpc: lterm(x_k, u_k), k = 0..N-1, + mterm(x_N); x_0 is fixed, so this is the QP's
         # sum over outputs k = 1..N-1 plus the terminal step; the demand term enters lterm via u
         m.set_objective(lterm=stage + w.demand * (u - ud) ** 2, mterm=w.terminal * stage)

@@ -100,7 +100,8 @@ def cvxpy_first_move(content, settings, gear, xhat, T_d, u_prev, lo, hi):
         f = w.terminal if kk == N - 1 else 1.0
         tsma = k * x[0, kk + 1] + b * (x[1, kk + 1] / r - x[2, kk + 1])
         tw = x[1, kk + 1] - r * x[2, kk + 1]
-        cost += f * (w.shaft_torque * cp.square((tsma - T_ref) / (r * sT)) + w.twist_rate * cp.square(tw / ss))
+        cost += f * (w.shaft_torque * cp.square((tsma - T_ref) / (r * sT))
+                     + w.twist_rate_of(gear) * cp.square(tw / ss))
     cost += w.demand * cp.sum_squares((T - T_d) / sT)
     cost += w.move * (cp.square((T[0] - up) / sT) + cp.sum_squares(cp.diff(T) / sT))
     prob = cp.Problem(cp.Minimize(cost), cons)
@@ -197,11 +198,23 @@ def test_closed_loop_respects_torque_limits(veh, settings, content):
     res = simulate(veh, load_scenario(scenario_path("bench_tip_in_tip_out")), controller=ctrl)
     assert res.counters["status"] == "ok"
     bind = _check_limits(veh, settings, res, ctrl)
-    assert bind["floor"] > 10 and bind["rate"] >= 1, bind     # the floor and the rate limit did bind
+    assert bind["rate"] >= 1, bind     # the rate limit did bind
     assert ctrl.n_fallbacks == 0 and ctrl.solve_status_counts == {"solved": ctrl.n_solves}
     # the same controller object, run again, gives the same commands (reset restores the solvers)
     res2 = simulate(veh, load_scenario(scenario_path("bench_tip_in_tip_out")), controller=ctrl)
     np.testing.assert_array_equal(res.u_command, res2.u_command)
+    # the tip-out reserve keeps the command off the closed-throttle floor over the 3 s at zero demand (its
+    # 1.0 s fade leaves R exp(-3) at the next tip-in); without the reserve the floor binds
+    s0 = _with(settings, **{"limits.tip_out_reserve": 0.0})
+    ctrl0 = mpc.controller_from_gains(mpc.design(veh, s0))
+    res0 = simulate(veh, load_scenario(scenario_path("bench_tip_in_tip_out")), controller=ctrl0)
+    bind0 = _check_limits(veh, s0, res0, ctrl0)
+    assert bind0["floor"] > 10 and bind0["rate"] >= 1, bind0
+    h = ctrl.history()
+    at_floor = (h["t"] > 4.1) & (h["t"] < 7.0)
+    R = settings.limits.tip_out_reserve / content["gears"]["2"]["ratio"]
+    expected = R * np.exp(-(h["t"][at_floor] - 4.02) / settings.limits.tip_out_reserve_time)
+    np.testing.assert_allclose(h["demand"][at_floor], expected, rtol=0.05)
 
 
 def test_closed_loop_caps_at_the_full_load_curve(veh, settings, content):
@@ -265,15 +278,22 @@ def test_neutral_and_slipping_clutch_pass_the_demand_through(veh, content):
     assert h["mpc"][h["t"] > 3.0].all()      # back in control with the clutch closed in 2nd
 
 
-def test_estimator_follows_h_m(veh, content):
-    """On H_m itself the Kalman filter's road-load estimate converges to H_m's flat-road load."""
-    ctrl = mpc.controller_from_gains(content)
-    res = simulate(veh, load_scenario(scenario_path("tip_in_2nd")), controller=ctrl, model="Hm")
-    xi = ctrl.estimate()
-    wv = res["omega_vehicle"][-1]
+def test_estimator_follows_h_m(veh, settings, content):
+    """On H_m itself the Kalman filter's road-load estimate converges to H_m's flat-road load; with the
+    friction table the controller's engine has friction_offset more friction than H_m's line, so the filter
+    explains the same motion with r times that less load."""
     m = content["model"]
-    assert xi[3] == pytest.approx(m["T_roll"] + m["air_coef"] * wv * wv, abs=1.0)
-    assert xi[0] == pytest.approx(res["alpha_t"][-1], abs=2e-4)
+    for c in (mpc.design(veh, _with(settings, **{"friction.model": "line"})), content):
+        ctrl = mpc.controller_from_gains(c)
+        res = simulate(veh, load_scenario(scenario_path("tip_in_2nd")), controller=ctrl, model="Hm")
+        xi = ctrl.estimate()
+        wv = res["omega_vehicle"][-1]
+        dT = ctrl.history()["friction_offset"][-1]
+        assert (dT == 0.0) == (c["settings"]["friction"]["model"] == "line")
+        r = c["gears"]["2"]["ratio"]
+        assert xi[3] == pytest.approx(m["T_roll"] + m["air_coef"] * wv * wv - r * dT, abs=1.0)
+        if dT == 0.0:      # the controller's model is the plant: the twist too
+            assert xi[0] == pytest.approx(res["alpha_t"][-1], abs=2e-4)
 
 
 def test_tip_in_target_on_h_m_detailed(veh, settings, content):
@@ -305,7 +325,10 @@ def _toml_with(tmp_path, old, new, count=1):
 
 
 BAD = [
-    ("twist_rate = 0.05 ", "twist = 0.05 ", "weights.twist", "unknown key"),
+    ("twist_rate = [", "twist = [", "weights.twist", "unknown key"),
+    ("twist_rate = [0.05, 0.05, 0.05, 0.6, 1.0]", "twist_rate = [0.05, 0.6]", "weights.twist_rate", "list of 5"),
+    ("twist_rate = [0.05, 0.05, 0.05, 0.6, 1.0]", "twist_rate = [0.05, 0.05, 0.05, 0.6, -1.0]",
+     "weights.twist_rate[4]", ">= 0"),
     ("N = 30 ", "N = 0 ", "horizon.N", ">= 1"),
     ("eps_abs = 1e-5", "eps_abs = 0.0", "osqp.eps_abs", "> 0"),
     ('lower_bound = "closed_throttle"', 'lower_bound = "zero"', "limits.lower_bound", "closed_throttle"),
@@ -331,7 +354,7 @@ def test_bad_settings_name_the_key(tmp_path, old, new, key, what):
 def test_no_output_weight_is_refused(tmp_path):
     p = tmp_path / "mpc.toml"
     p.write_text(SETTINGS.read_text().replace("shaft_torque = 1.0", "shaft_torque = 0.0")
-                 .replace("twist_rate = 0.05 ", "twist_rate = 0.0 "))
+                 .replace("twist_rate = [0.05, 0.05, 0.05, 0.6, 1.0]", "twist_rate = 0.0"))
     with pytest.raises(SpecError, match=r"weights\.twist_rate: .*fix:"):
         mpc.load_settings(p)
 
@@ -525,3 +548,58 @@ def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
     ref = reference_signals(ctrl, u, U_TE)[:, 0]
     k = int(round(1.02 / scen.dt))
     assert np.all(ref >= u[:, U_TE]) and ref[k] == pytest.approx(R / content["gears"]["2"]["ratio"], rel=0.05)
+
+
+def test_friction_offset_is_the_friction_table_against_h_m_line(veh, content):
+    """friction.model = "table": the model's engine torque is T_e minus what H_m's friction line (fitted at
+    110 degC) leaves out of the vehicle's table at the measured temperature, read with the simulator's own
+    friction function; "line" leaves it at 0 and asks for no temperature."""
+    from drivesynth.models.detailed.crankshaft import t_fric_py
+    from drivesynth.models.detailed.params import build_params
+
+    P = build_params(veh)
+    ctrl = mpc.controller_from_gains(content)
+    assert content["settings"]["friction"]["model"] == "table"
+    assert ctrl.ref_names == ("T_e_demand", "t_engine")
+    m = content["model"]
+    for w in (80.0, 217.0, 300.0, 455.5):
+        for T in (-5.0, 20.0, 35.0, 90.0, 110.0, 130.0):
+            line = m["b_e"] * w + m["T_offset"]
+            assert ctrl.friction_offset(w, T) == pytest.approx(t_fric_py(P, w, T) - line, abs=1e-9)
+    assert ctrl.friction_offset(300.0, 20.0) > 15.0 > 3.0 > abs(ctrl.friction_offset(300.0, 110.0))
+    d = json.loads(json.dumps(content, default=lambda a: a.tolist()))
+    d["settings"]["friction"]["model"] = "line"
+    line_ctrl = mpc.controller_from_gains(d)
+    assert line_ctrl.ref_names == ("T_e_demand",) and line_ctrl.friction_offset(300.0, 20.0) == 0.0
+
+
+def _fifth_gear_cold(duration):
+    data = read_toml(scenario_path("tip_out_2nd"))
+    data["scenario"]["name"] = "tip_out_5th_cold"
+    data["scenario"]["duration"] = duration
+    data["initial"]["gear"] = data["inputs"]["gear"] = 5
+    data["initial"]["speed_kmh"] = 120.0
+    data["inputs"]["t_engine"] = 20.0
+    return Scenario.from_dict(data)
+
+
+def test_cold_engine_friction_is_not_read_as_road_load(veh, settings, content):
+    """At 20 degC the engine has 19 N m more friction at 300 rad/s than H_m's line: with the line the
+    estimator takes it for road load (+33 % in a 120 km/h cruise in 5th, measured), with the table at the
+    measured temperature it finds H_m's road load; and the traverse law, which drives the free engine in the
+    backlash gap, then meets the coast side softer after the tip-out (2.13 against 2.48 rad/s, measured)."""
+    from drivesynth.models.detailed.params import build_params
+    from drivesynth.verify.backlash import backlash_report
+
+    line = mpc.design(veh, _with(settings, **{"friction.model": "line"}))
+    err, impact = {}, {}
+    for name, c in (("line", line), ("table", content)):
+        ctrl = mpc.controller_from_gains(c)
+        res = simulate(veh, _fifth_gear_cold(0.99), controller=ctrl)
+        load = ctrl.road_load(float(res["omega_vehicle"][-1]))
+        err[name] = abs(ctrl.estimate()[3] - load) / load
+        scen = _fifth_gear_cold(2.5)
+        res = simulate(veh, scen, controller=ctrl)
+        impact[name] = backlash_report(res, build_params(veh), scen).figures()["bl_max_impact_speed"]
+    assert err["table"] < 0.02 < 0.2 < err["line"], err
+    assert impact["table"] < impact["line"] - 0.2, impact

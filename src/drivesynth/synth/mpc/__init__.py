@@ -10,8 +10,7 @@ Formulation
 Plant model per gear: H_m's closed-clutch system (eqs. 42-45, ``reduce(veh).A(g)``,
 ``B(g)``), x = (alpha_t, omega_e, omega_v), inputs T_e (the model adds -T_offset)
 and the road-load torque d at the wheel, discretised with a zero-order hold at
-``dt``.  Outputs of the cost, both referred to the engine side so that one set of
-weights serves every gear:
+``dt``.  Outputs of the cost, both referred to the engine side:
 
     shaft torque / r:  T_sma / r = (k alpha_t + b (omega_e / r - omega_v)) / r
     twist rate:        omega_e - r omega_v          (the shuffle, 0 for a rigid driveline)
@@ -29,6 +28,10 @@ inputs, everything in the scaled units of the settings' [scaling] table:
 
     w_T ((T_sma,k - T_ref) / (r s_T))^2 + w_s ((omega_e,k - r omega_v,k) / s_s)^2      (x w_N at k = N)
   + w_d ((T_e,k - T_d) / s_T)^2 + w_m ((T_e,k - T_e,k-1) / s_T)^2,  T_e,-1 = the applied torque.
+
+w_s may be given per gear (``weights.twist_rate``, a list for gears 1..5): referred to the engine
+side, one weight weighs a wheel-side twist rate with r^2, i.e. 14 / 26 times less in 4th / 5th than
+in 1st on the default car.
 
 QP (condensed): the decision is the scaled engine torque of the N steps,
 U = T_e / s_T (the moves are the rows of a difference matrix, so the rate
@@ -74,6 +77,21 @@ omega_e and omega_v, fed with the applied torque through ``update(u_applied)``
 (current-estimator form: the QP starts from the corrected estimate x(k|k)).
 Entering a gear initialises it from the measured speeds, the quasi-static twist
 and the road load T_roll + c_air omega_v^2 of H_m.
+
+Engine friction (``[friction]``): H_m's engine friction is the line b_e omega_e +
+T_offset fitted to the vehicle's friction table at 110 degC (eq. 29), and a cold
+engine has up to 65 % more (default car, 300 rad/s: 48.0 N m at 20 degC against
+29.0).  With ``model = "table"`` the controller reads the oil temperature the ECU
+measures (the reference ``t_engine``) and the model's engine torque is
+T_e - dT, dT = T_fric(omega_e, t_engine) - (b_e omega_e + T_offset) with the gain
+file's copy of the table (bilinear, clamped; ``friction_offset``), held over the
+horizon: the QP solves for T_e - dT (demand, bounds and previous torque shifted
+by dT, so its shaft-torque reference is the rigid driveline's under the friction
+the engine has), the estimator is fed the applied torque minus dT and the
+traverse law adds dT.  Without it the estimator took the difference for road load
+(+33 % in a 20 degC cruise in 5th at 120 km/h) and in the backlash gap, where the
+engine runs free, the traverse law under-fuelled by that much (coast-side impact
+2.48 against 2.13 rad/s after a tip-out there).  ``model = "line"`` is H_m's own.
 
 Gear scheduling and the clutch: one QP (one OSQP object) per gear of
 ``limits.gears``, built at construction from the gain file; any other gear
@@ -138,6 +156,7 @@ from drivesynth.synth.mpc.qp import OSQP_SOLVED, GearQP, condensed_prediction
 from drivesynth.synth.mpc.settings import (
     Backlash,
     Estimator,
+    Friction,
     Horizon,
     Limits,
     MPCSettings,
@@ -158,6 +177,7 @@ __all__ = [
     "REF_NAMES",
     "Backlash",
     "Estimator",
+    "Friction",
     "GearQP",
     "Horizon",
     "Limits",

@@ -165,7 +165,8 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
     -------
     dict
         Per gear the discrete H_m, Kalman gains and shaft reference (:func:`gear_content`), H_m's
-        constants, the limits (:func:`limits_block`), the settings and ``dt`` [s].
+        constants and the vehicle's engine friction table, the limits (:func:`limits_block`), the settings
+        and ``dt`` [s].
     """
     s = as_settings(MPCSettings, settings, DEFAULT_SETTINGS_REL, source="<settings>")
     rm = reduce(veh)
@@ -178,6 +179,11 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
         "model": {"source": "H_m (drivesynth.models.reduced.reduce)", "T_offset": rm.T_offset, "b_e": rm.b_e,
                   "B_p": rm.B_p, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq, "b_v_eq": rm.b_v_eq, "T_roll": rm.T_roll,
                   "air_coef": rm.air_coef, "alpha_backlash": float(veh.semi_axle.alpha_backlash),
+                  # the vehicle's engine friction table T_fric(omega_e, t_engine) (N m; rad/s, degC), for
+                  # friction.model = "table"
+                  "friction_speed": [float(w) for w in veh.engine.friction_speed],
+                  "friction_temperature": [float(t) for t in veh.engine.friction_temperature],
+                  "friction_torque": [[float(v) for v in row] for row in veh.engine.friction_torque],
                   "states": ["alpha_t", "omega_e", "omega_v"], "inputs": ["T_e", "T_load"],
                   "estimator_states": ["alpha_t", "omega_e", "omega_v", "T_load"],
                   "measurements": ["omega_e", "omega_vehicle"]},

@@ -1,6 +1,6 @@
 """The MPC controller of a gain file: gear scheduling and the clutch hand-over, the Kalman filter with
-the backlash gap, the per-sample QP solve with its fallback, and the log (the formulation:
-:mod:`drivesynth.synth.mpc`)."""
+the backlash gap, the engine friction at the measured temperature, the per-sample QP solve with its
+fallback, and the log (the formulation: :mod:`drivesynth.synth.mpc`)."""
 
 from __future__ import annotations
 
@@ -48,6 +48,9 @@ def interp1(x: float, xp: list, fp: list) -> float:
 class MPCController:
     """Gear-scheduled MPC with a Kalman filter; the simulator's split protocol (output + update).
 
+    With friction.model = "table" it also reads the measured engine temperature (reference ``t_engine``) and
+    works on the model's torque T_e - :meth:`friction_offset`.
+
     Counters (reset by :meth:`reset`): ``n_solves``, ``n_fallbacks`` (solves whose status was not
     "solved": the rate-limited demand was applied instead), ``solve_status_counts`` (status -> count).
     :meth:`history` gives the per-sample log (command, bounds, status, iterations, solve time).
@@ -66,8 +69,20 @@ class MPCController:
         s = self.settings
         self.dt = float(data["dt"])
         self.name = data.get("name", "mpc")
-        self.ref_names = REF_NAMES
-        self.inputs = ("omega_e", "omega_vehicle") + REF_NAMES
+        m = data["model"]
+        # friction.model = "table": the engine friction of the vehicle's table at the measured oil temperature
+        # (the reference t_engine) instead of H_m's line; the model works on T_e - friction_offset()
+        self.friction_table = s.friction.model == "table"
+        if self.friction_table:
+            missing = [k for k in ("friction_speed", "friction_temperature", "friction_torque") if k not in m]
+            if missing:
+                raise InputError(f"model.{missing[0]}: missing key in MPC gain file (friction.model = \"table\"); "
+                                 "fix: re-run drivesynth design mpc")
+            self._fw = [float(w) for w in m["friction_speed"]]
+            self._ft = [float(t) for t in m["friction_temperature"]]
+            self._fT = [[float(v) for v in row] for row in m["friction_torque"]]
+        self.ref_names = REF_NAMES + (("t_engine",) if self.friction_table else ())
+        self.inputs = ("omega_e", "omega_vehicle") + self.ref_names
         self.outputs = ("T_e",)
         lim = data["limits"]
         self._fl_w = np.asarray(lim["full_load_speed"], float)
@@ -83,9 +98,9 @@ class MPCController:
         self.slip_speed = float(lim["slip_speed"])
         self.release_speed = float(lim.get("release_speed", self.slip_speed))
         self.engage_samples = int(lim["engage_samples"])
-        m = data["model"]
         self.model = m
         self.T_offset = float(m["T_offset"])
+        self.b_e = float(m["b_e"])
         self.qps = {}
         self.est = {}
         for key, gd in sorted(data["gears"].items(), key=lambda kv: int(kv[0])):
@@ -128,13 +143,14 @@ class MPCController:
         self._xi_pred = None       # predicted estimate x(k|k-1)
         self._u_prev = None        # the torque applied at the previous sample
         self._cmds = []            # the last horizon.delay commands, oldest first (still in the actuator path)
+        self._dT = 0.0             # friction_offset() of the current sample, N m
         self._side = 1             # backlash: +1 drive contact, -1 coast contact, 0 in the gap
         self.n_gap_samples = 0     # samples run by the traverse law
         self._gap_run = 0          # consecutive samples in the gap
         self._locked = 0           # consecutive samples with the clutch judged closed
         self._locked_gear = None
         self._log = {k: [] for k in ("t", "gear", "u", "lo", "hi", "demand", "status", "iter", "solve_us",
-                                     "fallback")}
+                                     "fallback", "friction_offset")}
         for q in self.qps.values():
             q.setup(self.settings.osqp)
 
@@ -142,6 +158,20 @@ class MPCController:
         """(T_min, T_max) of the engine torque at engine speed omega_e [rad/s] (tables clamped at their ends)."""
         w = abs(float(omega_e))
         return interp1(w, self._fr_wl, self._fr_Tl), interp1(w, self._fl_wl, self._fl_Tl)
+
+    def friction_offset(self, omega_e, t_engine=None):
+        """The engine friction H_m's line leaves out at engine speed ``omega_e`` [rad/s] and oil temperature
+        ``t_engine`` [degC]: T_fric(|omega_e|, t_engine) of the vehicle's table (bilinear, clamped at its ends)
+        minus b_e |omega_e| + T_offset [N m]; 0 with friction.model = "line" (or no temperature).
+
+        The model's engine torque is T_e - friction_offset: H_M's crankshaft feels T_e - T_fric (eq. 2) and
+        H_m's T_e - (b_e omega_e + T_offset), the line fitted to the table at 110 degC (eq. 29)."""
+        if not self.friction_table or t_engine is None:
+            return 0.0
+        w = abs(float(omega_e))
+        rows = [interp1(w, self._fw, row) for row in self._fT]
+        tf = interp1(float(t_engine), self._ft, rows) if len(rows) > 1 else rows[0]
+        return tf - (self.b_e * w + self.T_offset)
 
     def quasi_static_estimate(self, g, y, T, d):
         """An initial estimate in gear g: the measured speeds, the quasi-static twist under torque T, load d."""
@@ -169,7 +199,8 @@ class MPCController:
     def _traverse(self, g, y, T_d, lo, hi, up):
         """The gap-traverse law: the engine torque that brings the relative speed omega_e / r - omega_v to
         +-traverse_speed (towards the contact the demand's shaft torque asks for) with time constant
-        traverse_time, from H_m with the shaft free (the gap model); clipped to the bounds and rate window."""
+        traverse_time, from H_m with the shaft free (the gap model, its engine torque T_e - friction_offset);
+        clipped to the bounds and rate window.  ``T_d`` is the demand in the model's torque (T_d - offset)."""
         e = self.est[g]
         xi = self._xi
         Tref = float(e["ref"] @ np.array([T_d, xi[1], xi[2], xi[3], 1.0]))
@@ -179,7 +210,7 @@ class MPCController:
         A, x = e["A_gap"], xi[:3]
         dwv = float(A[2] @ x) - xi[3] / float(self.model["J_v_eq"])
         dwe_want = r * ((target - v_rel) / self.traverse_time + dwv)
-        T = self.T_offset + (dwe_want - float(A[1] @ x)) * float(self.model["J_1"])
+        T = self.T_offset + (dwe_want - float(A[1] @ x)) * float(self.model["J_1"]) + self._dT
         return min(max(T, max(lo, up - self.du_max)), min(hi, up + self.du_max))
 
     def road_load(self, omega_v):
@@ -215,15 +246,22 @@ class MPCController:
 
     def _delayed_start(self, e, xi):
         """The estimate propagated over the commands still in the actuator path (horizon.delay samples of
-        H_m in contact), and the last of them: where the QP's first move will act, and the torque before it."""
+        H_m in contact, with this sample's friction offset), and the last of them: where the QP's first move
+        will act, and the torque before it."""
         x = xi
         for u in self._cmds:
-            x = e["F"] @ x + e["G"] * u + e["c"]
+            x = e["F"] @ x + e["G"] * (u - self._dT) + e["c"]
         return x, self._cmds[-1]
 
     def _output(self, t, y, ref, gear=1):
-        T_d = float(np.atleast_1d(ref)[0])
+        ref = np.atleast_1d(ref)
+        T_d = float(ref[0])
         lo, hi = self.bounds(y[0])
+        # (the model's torque is T_e - dT: the QP, the estimator and the traverse law work on it)
+        if self.friction_table and ref.size < 2:
+            raise InputError("ref: the MPC with friction.model = \"table\" reads (T_e_demand, t_engine); fix: pass "
+                             "the references its ref_names list (drivesynth.sim.controllers.reference_signals)")
+        self._dT = dT = self.friction_offset(y[0], float(ref[1])) if self.friction_table else 0.0
         g = None if gear is None else int(gear)
         why = None
         if g not in self.qps:
@@ -249,7 +287,7 @@ class MPCController:
             return u
         up = min(max(T_d if self._u_prev is None else self._u_prev, lo), hi)
         if self._gear != g:   # (re)start the estimator in this gear
-            self._xi_pred = self.quasi_static_estimate(g, y, up, self.road_load(float(y[1])))
+            self._xi_pred = self.quasi_static_estimate(g, y, up - dT, self.road_load(float(y[1])))
             self._gear = g
         e = self.est[g]
         xp = self._xi_pred
@@ -260,14 +298,15 @@ class MPCController:
             self._gap_run = self._gap_run + 1 if self._side == 0 else 0
             if self._side == 0:
                 self.n_gap_samples += 1
-                u = self._traverse(g, y, T_d, lo, hi, up)
+                u = self._traverse(g, y, T_d - dT, lo, hi, up)
                 self._record(t, g, u, lo, hi, T_d, GAP_STATUS, 0, 0.0, False)
                 return u
         xq = xi
         if self.delay > 0 and len(self._cmds) == self.delay:
             xq, up = self._delayed_start(e, xi)
             up = min(max(up, lo), hi)
-        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d, up, y[0], (lo, hi))
+        u0, st, name, it, us, _ = self.solve_qp(g, xq, T_d - dT, up - dT, y[0], (lo - dT, hi - dT))
+        u0 += dT
         self.n_solves += 1
         self.solve_status_counts[name] = self.solve_status_counts.get(name, 0) + 1
         fb = not (st == OSQP_SOLVED and math.isfinite(u0))
@@ -279,9 +318,11 @@ class MPCController:
         return u
 
     def update(self, u_applied):
-        """Feed the torque actually applied over the sample (after saturation / delay) to the estimator."""
+        """Feed the torque actually applied over the sample (after saturation / delay) to the estimator (as
+        the model's torque, minus this sample's friction offset)."""
         ua = float(u_applied)
         self._u_prev = ua
+        ua -= self._dT
         if self._gear is not None and self._xi is not None:
             e = self.est[self._gear]
             if self._side == 0:
@@ -308,12 +349,13 @@ class MPCController:
         L["iter"].append(it)
         L["solve_us"].append(us)
         L["fallback"].append(fb)
+        L["friction_offset"].append(self._dT)
 
     def history(self) -> dict:
         """Per sample since :meth:`reset`: t, gear, command u, bounds lo / hi, demand, solver status (strings;
-        "pass-through (...)" or "gap traverse" where no QP was solved), iterations, time of update + solve [us]
-        and fallback flag, as numpy arrays (status as a list); ``mpc`` flags the samples with a QP solve,
-        ``gap`` those of the backlash traverse law."""
+        "pass-through (...)" or "gap traverse" where no QP was solved), iterations, time of update + solve [us],
+        fallback flag and friction offset [N m], as numpy arrays (status as a list); ``mpc`` flags the samples
+        with a QP solve, ``gap`` those of the backlash traverse law."""
         out = {k: np.asarray(v) for k, v in self._log.items() if k != "status"}
         out["status"] = list(self._log["status"])
         out["gap"] = np.array([st == GAP_STATUS for st in self._log["status"]], bool)

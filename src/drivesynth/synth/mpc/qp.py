@@ -94,7 +94,7 @@ class GearQP:
         self.Cz = Cz
         n_z = 2
         Phi, Gam, Gd, Gc = condensed_prediction(As, bu, bd, cc, Cz, N)
-        wz = np.tile([w.shaft_torque, w.twist_rate], N)
+        wz = np.tile([w.shaft_torque, w.twist_rate_of(int(gd["gear"]))], N)
         wz[-n_z:] *= w.terminal
         # reference of z: T_ref / (r s_T) on the torque rows, 0 on the twist-rate rows
         a = np.asarray(gd["shaft_reference"], float)

@@ -6,15 +6,15 @@ import os
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import BeforeValidator, Field, model_validator
 
-from drivesynth.spec.common import Int, NonNeg, Num, Pos, SpecModel, problem, validate_model
+from drivesynth.spec.common import Bool, Int, NonNeg, Num, Pos, SpecModel, problem, validate_model
 from drivesynth.synth.common.settings import TipOutReserveSettings, load_settings_file
 from drivesynth.synth.common.settings import default_settings_path as kind_settings_path
 from drivesynth.synth.mpc.layout import DEFAULT_SETTINGS_REL
 
-__all__ = ["Backlash", "Estimator", "Horizon", "Limits", "MPCSettings", "OSQPSettings", "Scaling", "Weights",
-           "default_settings_path", "load_settings", "settings_from_dict"]
+__all__ = ["Backlash", "Estimator", "Friction", "Horizon", "Limits", "MPCSettings", "OSQPSettings", "Scaling",
+           "Weights", "default_settings_path", "load_settings", "settings_from_dict"]
 
 
 class Horizon(SpecModel):
@@ -26,22 +26,37 @@ class Horizon(SpecModel):
         description="the actuator delay in samples that the prediction compensates (0..10)")
 
 
+def _one_or_list(v):
+    """A number as the list of one (the same weight in every gear); anything else as given."""
+    return (v,) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
 class Weights(SpecModel):
     """[weights]: the weights of the cost (in the scaled units of [scaling])."""
 
     shaft_torque: NonNeg = Field(description="the weight of the shaft-torque tracking term")
-    twist_rate: NonNeg = Field(description="the weight of the twist-rate (shuffle) term")
+    twist_rate: Annotated[tuple[NonNeg, ...], BeforeValidator(_one_or_list)] = Field(
+        description="the weight of the twist-rate (shuffle) term: one number, or a list of 5, one per gear 1..5")
     demand: NonNeg = Field(description="the weight of the engine torque against the demand")
     move: NonNeg = Field(description="the weight of the torque moves")
     terminal: NonNeg = Field(description="the factor on the output terms of the last step")
 
     @model_validator(mode="after")
     def _some_output(self):
-        if self.shaft_torque + self.twist_rate <= 0.0:
-            raise problem("shaft_torque and twist_rate are both 0: the MPC would not act on the driveline",
-                          "give shaft_torque or twist_rate a positive weight", got=self.twist_rate,
-                          key="twist_rate")
+        if len(self.twist_rate) not in (1, 5):
+            raise problem(f"has {len(self.twist_rate)} entries", "give one number, or a list of 5 (gears 1..5)",
+                          got=self.twist_rate, key="twist_rate")
+        for g in range(1, 6):
+            if self.shaft_torque + self.twist_rate_of(g) <= 0.0:
+                raise problem(f"shaft_torque and twist_rate are both 0 (gear {g}): the MPC would not act on the "
+                              "driveline", "give shaft_torque or twist_rate a positive weight", got=self.twist_rate,
+                              key="twist_rate")
         return self
+
+    def twist_rate_of(self, gear: int) -> float:
+        """The twist-rate weight of forward gear ``gear`` (1..5)."""
+        w = self.twist_rate
+        return float(w[0] if len(w) == 1 else w[int(gear) - 1])
 
 
 class Limits(TipOutReserveSettings):
@@ -99,9 +114,20 @@ class Estimator(SpecModel):
 class Backlash(SpecModel):
     """[backlash]: the estimator's backlash-gap mode and the traverse law."""
 
-    traverse: bool = Field(description="the backlash-gap mode of the estimator and the traverse law, true or false")
+    traverse: Bool = Field(description="the backlash-gap mode of the estimator and the traverse law, true or false")
     traverse_speed: Pos = Field(description="the target relative speed across the gap in rad/s at the wheel")
     traverse_time: Pos = Field(description="the time constant of the traverse law in s")
+
+
+class Friction(SpecModel):
+    """[friction]: the engine friction of the controller's model (H_m's line, or the vehicle's table at the
+    measured oil temperature)."""
+
+    model: Literal["line", "table"] = Field(
+        default="line",
+        description='the engine friction of the prediction, the estimator and the traverse law: "line" (H_m\'s '
+                    'b_e omega_e + T_offset, linearised at 110 degC) or "table" (the friction table at the '
+                    'measured engine temperature)')
 
 
 class OSQPSettings(SpecModel):
@@ -111,7 +137,7 @@ class OSQPSettings(SpecModel):
     eps_rel: Annotated[Num, Field(ge=0, le=1e-2)] = Field(description="OSQP's relative tolerance (0 <= eps <= 1e-2)")
     check_termination: Annotated[Int, Field(ge=1)] = Field(
         description="the iteration interval of OSQP's termination check")
-    polishing: bool = Field(description="OSQP's solution polishing, true or false")
+    polishing: Bool = Field(description="OSQP's solution polishing, true or false")
     max_iter: Annotated[Int, Field(ge=1)] = Field(description="OSQP's iteration limit")
     rho: Pos = Field(description="OSQP's initial ADMM step rho")
     alpha: Annotated[Num, Field(gt=0, lt=2)] = Field(description="OSQP's relaxation parameter alpha (0 < alpha < 2)")
@@ -133,6 +159,7 @@ class MPCSettings(SpecModel):
     scaling: Scaling = Field(description="the [scaling] table")
     estimator: Estimator = Field(description="the [estimator] table")
     backlash: Backlash = Field(description="the [backlash] table")
+    friction: Friction = Field(default_factory=Friction, description="the [friction] table")
     osqp: OSQPSettings = Field(description="the [osqp] table")
 
 
