@@ -10,9 +10,15 @@ loop, with a Monte Carlo spread of mass and backlash) are run end to end
 * on a Dask ``LocalCluster`` with as many single-threaded worker processes,
   after one warm-up pass (workers load the compiled simulator once).
 
-The three must give bit-identical rows.  Then ``drivesynth verify`` runs the
-default campaign (verification/campaigns/default.toml) in a fresh process,
-end to end, as a user would (``default_campaign_s``).
+The three must give bit-identical rows.  What a case costs beyond its
+simulation is measured serially in this process, case by case: ``run_case``
+end to end (the plant, the simulation, the backlash analysis, every index,
+the row: ``case_ms``) and, right after it, the same case's simulation alone
+(``CasePlant.simulate`` of a freshly built plant: ``simulation_ms``);
+``case_cost_over_simulation`` is the ratio of their sums (alternating the two
+keeps a change of the host's load out of the ratio).  Then ``drivesynth
+verify`` runs the default campaign (verification/campaigns/default.toml) in a
+fresh process, end to end, as a user would (``default_campaign_s``).
 
     python benchmarks/bench_sweep.py [--json] [--cases N] [--workers N] [--no-dask] [--no-default]
 """
@@ -46,6 +52,23 @@ def _rate(n, f):
     return n / dt, dt, rows
 
 
+def _case_cost(cases, ctx):
+    """(mean end-to-end ms per case, mean simulation-alone ms per case), the two alternating per case."""
+    from drivesynth.verify.cases import case_plant, run_case
+
+    case_s = sim_s = 0.0
+    for c in cases:
+        t = time.perf_counter()
+        run_case(c, ctx)
+        case_s += time.perf_counter() - t
+        plant = case_plant(c, ctx)
+        t = time.perf_counter()
+        plant.simulate()
+        sim_s += time.perf_counter() - t
+    n = len(cases)
+    return 1e3 * case_s / n, 1e3 * sim_s / n
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -73,6 +96,7 @@ def main(argv=None):
     par, par_s, rows_p = _rate(n, lambda: run_cases(cases, ctx, workers=workers, progress=False))
     ref_csv = rows_to_csv(rows_s)
     identical = rows_to_csv(rows_p) == ref_csv
+    case_ms, sim_ms = _case_cost(cases, ctx)
     out = {
         "baseline": "serial: the same cases in one process (workers=1), same run",
         "scenario": "bench_tip_in_tip_out: 10 s, closed loop (damper K = 4 N m s/rad in the compiled loop)",
@@ -82,6 +106,9 @@ def main(argv=None):
         "serial_scenarios_per_s": serial,
         "scenarios_per_s": par,
         "speedup_vs_serial": par / serial,
+        "case_ms": case_ms,
+        "simulation_ms": sim_ms,
+        "case_cost_over_simulation": case_ms / sim_ms,
         "dask_scenarios_per_s": None,
         "dask_vs_local": None,
         "default_campaign_s": None,
@@ -117,6 +144,8 @@ def main(argv=None):
     print(f"{n} x 10 s closed-loop cases, {workers} workers (baseline: {out['baseline']})")
     print(f"  serial         {serial:8.1f} scenarios/s   ({serial_s:.2f} s)")
     print(f"  process pool   {par:8.1f} scenarios/s   ({par_s:.2f} s, {par / serial:.2f} x serial)")
+    print(f"  a case end to end {case_ms:.2f} ms, its simulation alone {sim_ms:.2f} ms "
+          f"({out['case_cost_over_simulation']:.3f} x)")
     if out["dask_scenarios_per_s"] is not None:
         print(f"  Dask local     {out['dask_scenarios_per_s']:8.1f} scenarios/s   "
               f"({out['dask_vs_local']:.2f} x the process pool)")

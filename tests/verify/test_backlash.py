@@ -123,6 +123,8 @@ def test_real_tip_out_tip_in(veh):
         assert c.impact_speed == contacts[round(c.t_contact, 9)]   # the logged omega_diff - omega_w
         assert np.sign(c.impact_speed) == c.direction
     assert len(rep.crossings) + len(rep.rebounds) == len(res.backlash_contacts())
+    # the scenario's inputs sampled once by the caller give the same report
+    assert backlash_report(res, build_params(veh), scen, inputs=scen.sample_inputs()).as_dict() == rep.as_dict()
 
 
 def test_destabilising_damper_crosses_back(veh):

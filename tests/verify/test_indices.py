@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from drivesynth.verify import indices as I
 from drivesynth.verify import iso2631
 from drivesynth.verify.indices import (
     EVENT_KEYS,
+    clear_caches,
     detect_events,
     event_indices,
     lowpass_zero_phase,
+    prepare_trace,
     trace_indices,
 )
 
@@ -230,6 +233,19 @@ def test_lowpass_zero_phase_gain_and_phase():
     assert lowpass_zero_phase(np.ones((2, 5)), fs, fc).shape == (2, 5)
 
 
+@pytest.mark.parametrize("fs, fc, n", [(1000.0, 10.0, 5001), (1000.0, 10.0, 302), (200.0, 10.0, 2000),
+                                       (1000.0, 2.5, 20001), (999.9, 10.0, 777)])
+def test_lowpass_zero_phase_is_scipys_sosfiltfilt_bit_for_bit(fs, fc, n):
+    """The low-pass with its design cached is scipy.signal.sosfiltfilt (odd padding over ceil(3 fs / fc)
+    samples), to the last bit, for single records and batches."""
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.normal(size=(3, n)), axis=-1) + 0.2 * rng.normal(size=(3, n))
+    pad = math.ceil(3 * fs / fc)
+    ref = signal.sosfiltfilt(signal.butter(2, fc, fs=fs, output="sos"), x, axis=-1, padtype="odd", padlen=pad)
+    assert np.array_equal(lowpass_zero_phase(x, fs, fc), ref)
+    assert np.array_equal(lowpass_zero_phase(x[1], fs, fc), ref[1])
+
+
 def test_shuffle_band_energy_of_sine():
     fs, amp, f, T = FS, 0.8, 4.0, 8.0
     t = grid(fs, T)
@@ -353,3 +369,57 @@ def test_detector_ignores_shuffle_and_small_changes():
     assert detect_events(t, A_INIT + 0.2 * (t >= 2.0)) == []
     noise = np.random.default_rng(0).normal(0.0, 0.1, t.size)
     assert detect_events(t, noise) == []
+
+
+def _same(d1, d2):
+    """Two index dicts equal to the last bit (NaN equal to NaN), events included."""
+    assert list(d1) == list(d2)
+    for k, v in d1.items():
+        if k == "events":
+            assert len(v) == len(d2[k])
+            for e1, e2 in zip(v, d2[k]):
+                _same(e1, e2)
+        else:
+            assert v == d2[k] or (math.isnan(v) and math.isnan(d2[k])), k
+
+
+def noisy_three_events(noise, fs=FS, seed=0):
+    """Tip-in, tip-out, tip-in 3 s apart with a zeta = 0.08 shuffle and white noise of ``noise`` m/s^2."""
+    t = grid(fs, 10.0)
+    a = (shuffle_step(t, 1.5, zeta=0.08, t0=1.0) + shuffle_step(t, -2.0, zeta=0.08, t0=4.0, a_init=0.0)
+         + shuffle_step(t, 1.0, zeta=0.08, t0=7.0, a_init=0.0))
+    return t, a + noise * np.random.default_rng(seed).standard_normal(t.size)
+
+
+def test_cached_and_uncached_designs_give_identical_indices():
+    """The filter designs, weighting responses and windows cached per rate and length change nothing:
+    indices computed right after clearing every cache, with the caches warm, after another rate has been
+    through them, and from a prepared trace are the same to the last bit."""
+    t, a = noisy_three_events(0.05)
+    t2, a2 = noisy_three_events(0.05, fs=200.0)
+    clear_caches()
+    cold = trace_indices(t, a, events=[1.0, 4.0, 7.0])
+    warm = trace_indices(t, a, events=[1.0, 4.0, 7.0])
+    trace_indices(t2, a2, events=[1.0, 4.0, 7.0])
+    again = trace_indices(t, a, events=[1.0, 4.0, 7.0])
+    prepared = trace_indices(t, a, events=[1.0, 4.0, 7.0], prepared=prepare_trace(t, a))
+    for d in (warm, again, prepared):
+        _same(cold, d)
+    # a trace prepared with another cut-off is not used for this one
+    _same(cold, trace_indices(t, a, events=[1.0, 4.0, 7.0], prepared=prepare_trace(t, a, fc=5.0)))
+    clear_caches()
+    _same(event_indices(t, a, 4.0, window=3.0), event_indices(t, a, 4.0, window=3.0))
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.002, 0.01, 0.03, 0.1, 0.4])
+def test_estimated_noise_floor_gives_the_indices_of_the_exact_fit(noise, monkeypatch):
+    """Where the closed-form estimate of the tail's noise settles the threshold, the indices are those of
+    scipy's least-squares fit on every window: from noise-free to noise-dominated traces, and an
+    undamped shuffle whose tail is no noise at all."""
+    t, a = noisy_three_events(noise, seed=3)
+    undamped = shuffle_step(t, 1.0, zeta=0.002, t0=1.0)
+    quick = [trace_indices(t, x, events=[1.0, 4.0, 7.0]) for x in (a, undamped)]
+    monkeypatch.setattr(I, "NOISE_FLOOR_ESTIMATE", False)
+    exact = [trace_indices(t, x, events=[1.0, 4.0, 7.0]) for x in (a, undamped)]
+    for q, e in zip(quick, exact):
+        _same(q, e)

@@ -133,3 +133,16 @@ def test_weight_edge_cases():
         iso.weight(np.ones(10), 0.0)
     with pytest.raises(ValueError):
         iso.weighting_gain(1.0, "Wx")
+
+
+@pytest.mark.parametrize("n, fs", [(5000, 1000.0), (20001, 1000.0), (999, 1000.0), (1, 100.0), (40, 100.0)])
+def test_comfort_figures_are_the_four_functions_bit_for_bit(n, fs):
+    """One pass over a_w^2 gives exactly what vdv, rms, running_rms_mtvv and crest_factor give."""
+    rng = np.random.default_rng(n)
+    aw = iso.weight(np.cumsum(rng.normal(size=n)) * 0.01 + rng.normal(size=n) * 0.3, fs)
+    got = iso.comfort_figures(aw, fs, 1.0)
+    want = (iso.vdv(aw, fs, None), iso.rms(aw), iso.running_rms_mtvv(aw, fs, 1.0), iso.crest_factor(aw))
+    assert all(g == w or (math.isnan(g) and math.isnan(w)) for g, w in zip(got, want)), (got, want)
+    v, r, m, cf = iso.comfort_figures(np.zeros(n), fs)
+    assert (v, r, m) == (0.0, 0.0, 0.0) and math.isnan(cf)
+    assert all(math.isnan(x) for x in iso.comfort_figures(np.array([]), fs))

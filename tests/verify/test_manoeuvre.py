@@ -31,6 +31,7 @@ from drivesynth.spec.common import repo_root
 from drivesynth.synth import gains
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.cases import expand
+from drivesynth.verify.indices import prepare_trace
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS, is_manoeuvre, manoeuvre_indices, manoeuvre_start
 
 GAINS = repo_root() / "controllers" / "gains"
@@ -76,6 +77,10 @@ def test_shift_plan_indices_follow_the_event_log(veh):
     # the engine stays far from a stall in 2nd / 3rd at 30 km/h; the stall requirement judges it against idle
     assert m["omega_e_min"] > 1.5 * IDLE
     assert m["omega_e_min_idle"] == pytest.approx(m["omega_e_min"] / veh.engine.idle_speed, rel=1e-12)
+    # with the inputs and the low-passed trace the case row shares: the same values to the last bit
+    shared = manoeuvre_indices(res, scen, data["plan"]["t_start"], idle=veh.engine.idle_speed,
+                               inputs=scen.sample_inputs(), prepared=prepare_trace(res.t, res["a_vehicle"]))
+    assert all(shared[k] == m[k] or (math.isnan(shared[k]) and math.isnan(m[k])) for k in MANOEUVRE_KEYS)
 
 
 def test_feedback_makes_the_shift_plan_hold_on_H_M(veh):

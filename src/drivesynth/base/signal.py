@@ -1,4 +1,12 @@
-"""Signal filters shared by the design and the verification stages."""
+"""Signal filters shared by the design and the verification stages.
+
+:func:`lowpass_zero_phase` is ``scipy.signal.sosfiltfilt`` of a Butterworth
+low-pass, taken apart into its steps (odd extension, the initial conditions
+``sosfilt_zi`` scaled by the first sample, a forward and a backward
+``scipy.signal.sosfilt``), so its result is bit-identical to scipy's; the
+filter and its initial conditions are designed once per (fs, fc, order)
+instead of on every call.  The tests compare it with ``scipy.signal.sosfiltfilt``.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +16,22 @@ from functools import lru_cache
 import numpy as np
 from scipy import signal as _sig
 
-__all__ = ["lowpass_zero_phase"]
+__all__ = ["clear_caches", "lowpass_zero_phase"]
+
 
 @lru_cache(maxsize=64)
-def _butter_sos(fs: float, fc: float, order: int) -> np.ndarray:
-    return _sig.butter(order, fc, btype="low", fs=fs, output="sos")
+def _design(fs: float, fc: float, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """``sos = scipy.signal.butter(order, fc, fs=fs, output="sos")`` and ``sosfilt_zi(sos)`` (cached; the
+    sos stays writable because sosfilt's typed memoryview needs it, and nothing here writes to it)."""
+    sos = _sig.butter(order, fc, btype="low", fs=fs, output="sos")
+    zi = _sig.sosfilt_zi(sos)
+    zi.setflags(write=False)
+    return sos, zi
+
+
+def clear_caches() -> None:
+    """Forget the cached filter designs (the results do not depend on them; the tests check that)."""
+    _design.cache_clear()
 
 
 def _odd_extend(x: np.ndarray, pad: int) -> np.ndarray:
@@ -43,19 +62,41 @@ def lowpass_zero_phase(a, fs: float, fc: float | None = 10.0, order: int = 2) ->
 
     The order-``order`` digital Butterworth (``scipy.signal.butter``, cut-off
     ``fc`` Hz, bilinear with pre-warping, cached by (fs, fc, order)) is run
-    forward and backward with ``scipy.signal.sosfiltfilt``: magnitude
-    ``|H(f)|^2 = 1 / (1 + (f/fc)^(2 order))``, i.e. -6 dB at ``fc``, zero
+    forward and backward as ``scipy.signal.sosfiltfilt`` runs it (bit-identical, see the module
+    docstring): magnitude ``|H(f)|^2 = 1 / (1 + (f/fc)^(2 order))``, i.e. -6 dB at ``fc``, zero
     phase.  The ends are handled by odd extension over ``ceil(3 fs / fc)``
     samples (repeated for records shorter than that), which is exact for a
     locally linear signal.  ``fc`` None or at/above 0.49 fs returns a copy.
+
+    Parameters
+    ----------
+    a : array_like
+        The signal, time along the last axis (batches allowed).
+    fs : float
+        Sampling rate (Hz).
+    fc : float or None
+        Cut-off (Hz).
+    order : int
+        Butterworth order.
+
+    Returns
+    -------
+    ndarray
+        The filtered signal, the shape of ``a`` (float).
     """
-    x = np.array(a, dtype=float, copy=True)
+    x = np.asarray(a, dtype=float)
     n = x.shape[-1] if x.ndim else 0
     if fc is None or n < 2 or not (0.0 < fc < 0.49 * fs):
-        return x
-    sos = _butter_sos(float(fs), float(fc), int(order)).copy()  # sosfilt needs writable
-    pad = int(math.ceil(3.0 * fs / fc))
+        return x.copy()
+    sos, zi = _design(float(fs), float(fc), int(order))
+    pad = edge = int(math.ceil(3.0 * fs / fc))
     if pad <= n - 1:
-        return _sig.sosfiltfilt(sos, x, axis=-1, padtype="odd", padlen=pad)
-    ext = _odd_extend(x, pad)
-    return _sig.sosfiltfilt(sos, ext, axis=-1, padtype=None)[..., pad : pad + n]
+        # sosfiltfilt(padtype="odd", padlen=pad): scipy's odd_ext, then the two passes
+        ext = np.concatenate((2 * x[..., :1] - x[..., pad:0:-1], x,
+                              2 * x[..., -1:] - x[..., -2:-(pad + 2):-1]), axis=-1)
+    else:
+        ext = _odd_extend(x, pad)    # then sosfiltfilt(padtype=None) of it, cut back to the record
+    zi = zi.reshape((zi.shape[0],) + (1,) * (x.ndim - 1) + (2,))
+    y, _ = _sig.sosfilt(sos, ext, axis=-1, zi=zi * ext[..., :1])
+    y, _ = _sig.sosfilt(sos, y[..., ::-1], axis=-1, zi=zi * y[..., -1:])
+    return y[..., ::-1][..., edge : edge + n]

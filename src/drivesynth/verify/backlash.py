@@ -242,18 +242,27 @@ def quasi_static_torque(P, x, modes, u, t_demand, t_fric, t_clutch):
     ndarray
         T_qs in N m at the semi-axle.
     """
+    # a run in one gear with the clutch closed throughout (most of them) has one ratio and one inertia:
+    # they are taken as scalars, which gives every sample the same value as the per-sample arrays
     gear = modes[:, L.M_GEAR].astype(np.int64)
-    r = P[int(P[L.RATIO_OFF]) + gear + 1]
-    r = np.where(gear == 0, 0.0, r)
+    if np.all(gear == gear[0]):
+        r = 0.0 if gear[0] == 0 else P[int(P[L.RATIO_OFF]) + int(gear[0]) + 1]
+    else:
+        r = P[int(P[L.RATIO_OFF]) + gear + 1]
+        r = np.where(gear == 0, 0.0, r)
     cl = modes[:, L.M_CLUTCH]
     closed = cl == L.CLUTCH_CLOSE
-    drive = np.where(closed, r * (t_demand - t_fric), np.where(cl == L.CLUTCH_SLIP, r * t_clutch, 0.0))
-    wv = x[:, L.OMEGA_V]
-    ww = x[:, L.OMEGA_W]
+    if closed.all():
+        drive = r * (t_demand - t_fric)
+        j_up = P[L.J_E] + P[L.J_CLUTCH] + P[L.J_P]
+    else:
+        drive = np.where(closed, r * (t_demand - t_fric), np.where(cl == L.CLUTCH_SLIP, r * t_clutch, 0.0))
+        j_up = np.where(closed, P[L.J_E] + P[L.J_CLUTCH], P[L.J_CLUTCH]) + P[L.J_P]
+    wv = np.ascontiguousarray(x[:, L.OMEGA_V])    # read more than once: one strided pass each
+    ww = np.ascontiguousarray(x[:, L.OMEGA_W])
     q = u[:, L.U_SLOPE] * 0.01
     load = (P[L.T_ROLL] * _sat(wv, P[L.V_EPS]) + P[L.G_ACC] * P[L.M_V] * P[L.R_EFF] * q / np.sqrt(1.0 + q * q)
             + P[L.AIR_COEF] * wv * np.abs(wv) + u[:, L.U_TBRAKE] * _sat(ww, P[L.V_EPS]) + P[L.B_W] * ww)
-    j_up = np.where(closed, P[L.J_E] + P[L.J_CLUTCH], P[L.J_CLUTCH]) + P[L.J_P]
     j_es = j_up * r * r + P[L.J_HAT]
     j_ws = P[L.J_W] + P[L.J_V]
     return (j_ws * drive + j_es * load) / (j_es + j_ws)
@@ -282,7 +291,7 @@ def torque_reversals(t, torque, band: float = REVERSAL_BAND):
     """
     t = np.asarray(t, float)
     T = np.asarray(torque, float)
-    dec = np.where(T > band, 1, np.where(T < -band, -1, 0))
+    dec = (T > band).astype(np.int8) - (T < -band).astype(np.int8)
     idx = np.flatnonzero(dec)
     if idx.size == 0:
         return 0, []
@@ -341,7 +350,7 @@ def analyse(crossings, rebounds, closures, initial_direction: int, reversals) ->
     return rep
 
 
-def demand_at_outputs(scenario, t_out) -> np.ndarray:
+def demand_at_outputs(scenario, t_out, inputs: dict | None = None) -> np.ndarray:
     """The driver's T_e demand at the output times.
 
     Parameters
@@ -350,18 +359,20 @@ def demand_at_outputs(scenario, t_out) -> np.ndarray:
         The scenario (its T_e, held over each input sample of ``scenario.dt``).
     t_out : array_like
         Output times (s).
+    inputs : dict, optional
+        ``scenario.sample_inputs()`` when the caller has it.
 
     Returns
     -------
     ndarray
         The demand in N m.
     """
-    s = scenario.sample_inputs()["T_e"]
+    s = (scenario.sample_inputs() if inputs is None else inputs)["T_e"]
     k = np.floor(np.asarray(t_out) / scenario.dt + 1e-9).astype(np.int64)
     return s[np.clip(k, 0, s.size - 1)]
 
 
-def backlash_report(res, P, scenario, band: float = REVERSAL_BAND) -> BacklashReport:
+def backlash_report(res, P, scenario, band: float = REVERSAL_BAND, inputs: dict | None = None) -> BacklashReport:
     """The :class:`BacklashReport` of a :class:`~drivesynth.sim.result.SimulationResult`.
 
     Parameters
@@ -374,13 +385,15 @@ def backlash_report(res, P, scenario, band: float = REVERSAL_BAND) -> BacklashRe
         The scenario that gives the driver's demand.
     band : float
         The hysteresis of the torque reversals (N m at the semi-axle).
+    inputs : dict, optional
+        ``scenario.sample_inputs()`` when the caller has it.
 
     Returns
     -------
     BacklashReport
     """
     crossings, rebounds, closures = backlash_episodes(res.events, int(res.modes[0, L.M_BACKLASH]))
-    t_dem = demand_at_outputs(scenario, res.t)
+    t_dem = demand_at_outputs(scenario, res.t, inputs)
     tq = quasi_static_torque(P, res.x, res.modes, res.u, t_dem, res["T_fric"], res["T_clutch"])
     init, revs = torque_reversals(res.t, tq, band)
     return analyse(crossings, rebounds, closures, init, revs)

@@ -24,12 +24,14 @@ Conventions
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from scipy import fft as _fft
 from scipy import signal as _sig
 
+from drivesynth.base import signal as _signal
 from drivesynth.base.signal import lowpass_zero_phase
 from drivesynth.verify import iso2631
 from drivesynth.verify.catalogue import EVENT_RENAMED
@@ -37,9 +39,12 @@ from drivesynth.verify.catalogue import EVENT_RENAMED
 __all__ = [
     "EVENT_KEYS",
     "TRACE_KEYS",
+    "PreparedTrace",
+    "clear_caches",
     "lowpass_zero_phase",
     "detect_events",
     "event_indices",
+    "prepare_trace",
     "trace_indices",
 ]
 
@@ -75,6 +80,9 @@ NOISE_SIGMAS = 5.0  # shuffle peaks must also clear this many standard deviation
 NOISE_TAIL_MIN_WINDOW = 2.0  # s, event windows at least this long also estimate the noise in their tail
 NOISE_MAX_FRACTION = 0.02  # a tail within this fraction of |delta| (1 sigma) is noise ...
 NOISE_MAX_SWING = 0.5  # ... and so is one whose floor stays below this fraction of the largest swing after t90
+#: Settle the noise floor from a closed-form estimate where it decides nothing (see _noise_floor); False fits
+#: scipy's least-squares line on every event window that has a tail (the indices are the same: tested).
+NOISE_FLOOR_ESTIMATE = True
 
 
 # --------------------------------------------------------------------------
@@ -99,13 +107,13 @@ def _prepare(t, a):
     n = t.size
     if n < 4 or a.size != n:
         return None
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
+    if not (np.isfinite(t).all() and np.isfinite(a).all()):
         return None
     span = t[-1] - t[0]
     if not span > 0:
         return None
-    dt = span / (n - 1)
-    if np.any(np.diff(t) <= 0):
+    dt = float(span) / (n - 1)
+    if (np.diff(t) <= 0).any():
         return None
     return t, a, 1.0 / dt
 
@@ -116,9 +124,10 @@ def _crossing(tw: np.ndarray, y: np.ndarray, level: float, k_from: int = 0) -> t
     Returns (time, index of first sample at/above level); (nan, -1) if never.
     """
     hit = y[k_from:] >= level
-    if not hit.any():
+    k = int(hit.argmax()) if hit.size else 0      # the first hit, or 0 when there is none
+    if not hit.size or not hit[k]:
         return math.nan, -1
-    k = k_from + int(np.argmax(hit))
+    k += k_from
     if k == 0 or y[k - 1] >= level:
         return float(tw[k]), k
     y0, y1 = y[k - 1], y[k]
@@ -153,6 +162,23 @@ def _energy_window(n: int, taper: int | None) -> tuple[np.ndarray, float]:
     return w, float(np.sum(w * w))
 
 
+@lru_cache(maxsize=64)
+def _detrend_ramp(n: int) -> tuple[np.ndarray, float]:
+    """The centred sample index ``k = i - (n - 1) / 2`` of a segment of n samples and ``k . k``."""
+    k = np.arange(n) - 0.5 * (n - 1)
+    k.setflags(write=False)
+    return k, float(np.dot(k, k))
+
+
+@lru_cache(maxsize=64)
+def _band_bins(m: int, fs: float, lo: float, hi: float) -> tuple[int, int]:
+    """The bins ``[b0, b1)`` of an m-point rfft at fs whose frequencies ``f_k = k fs / m`` lie in [lo, hi]
+    (the f_k increase with k, so the band is one run of bins)."""
+    f = np.arange(m // 2 + 1) * (fs / m)
+    sel = np.flatnonzero((f >= lo) & (f <= hi))
+    return (int(sel[0]), int(sel[-1]) + 1) if sel.size else (0, 0)
+
+
 def _band_energy(seg: np.ndarray, fs: float, band, taper_s: float | None) -> float:
     """Band energy (m^2/s^3) of the linearly detrended, windowed segment.
 
@@ -168,18 +194,31 @@ def _band_energy(seg: np.ndarray, fs: float, band, taper_s: float | None) -> flo
     if n < 8 or band is None:
         return math.nan
     lo, hi = float(band[0]), float(band[1])
-    k = np.arange(n) - 0.5 * (n - 1)
-    xm = seg - np.mean(seg)
-    xd = xm - k * (np.dot(k, xm) / np.dot(k, k))
+    k, kk = _detrend_ramp(n)
+    xm = seg - seg.sum() / n
+    xd = xm - k * (np.dot(k, xm) / kk)
     taper = None if taper_s is None else max(1, int(round(taper_s * fs)))
     w, s2 = _energy_window(n, taper)
     m = _fft.next_fast_len(n, real=True)
     spec = _fft.rfft(w * xd, n=m)
-    p = (spec.real**2 + spec.imag**2) / (fs * s2)
-    p[1 : (m + 1) // 2] *= 2.0  # one-sided; DC and (even m) Nyquist not doubled
-    f = np.arange(p.size) * (fs / m)
-    sel = (f >= lo) & (f <= hi)
-    return float(np.sum(p[sel]) * (fs / m) * (n / fs))
+    # the PSD on the band's bins only (the sum runs over the same values in the same order)
+    b0, b1 = _band_bins(m, fs, lo, hi)
+    sb = spec[b0:b1]
+    p = (sb.real**2 + sb.imag**2) / (fs * s2)
+    p[max(1 - b0, 0) : max((m + 1) // 2 - b0, 0)] *= 2.0  # one-sided; DC and (even m) Nyquist not doubled
+    return float(p.sum() * (fs / m) * (n / fs))
+
+
+def clear_caches() -> None:
+    """Forget every cached filter design, weighting response, window and kernel of the indices.
+
+    They are built once per sampling rate or segment length and reused; the indices do not depend on
+    whether they were cached (the tests compare both).
+    """
+    for f in (_energy_window, _detrend_ramp, _band_bins, _gauss_deriv_kernel):
+        f.cache_clear()
+    iso2631.clear_caches()
+    _signal.clear_caches()
 
 
 # --------------------------------------------------------------------------
@@ -195,7 +234,7 @@ def _merge_shallow(x: np.ndarray, k: np.ndarray, prom: float) -> np.ndarray:
     keep = [int(k[0])]
     for j in k[1:]:
         i = keep[-1]
-        dip = float(np.min(x[i:j + 1]))
+        dip = float(x[i:j + 1].min())
         if min(x[i], x[j]) - dip < prom:
             if x[j] > x[i]:
                 keep[-1] = int(j)
@@ -212,12 +251,12 @@ def _levels(t: np.ndarray, a: np.ndarray, t0: float, i0: int, i1: int) -> tuple[
     window is shorter than ``2 SS_WINDOW``), which starts at sample ``iss``.
     """
     tw = t[i0:i1]
-    ipre = int(np.searchsorted(t, t0 - PRE_WINDOW, side="left"))
-    a0 = float(np.mean(a[ipre:i0])) if i0 > ipre else float(a[i0])
+    ipre = int(t.searchsorted(t0 - PRE_WINDOW, side="left"))
+    a0 = float(a[ipre:i0].sum() / (i0 - ipre)) if i0 > ipre else float(a[i0])
     ss_len = min(SS_WINDOW, 0.5 * (tw[-1] - tw[0]))
-    iss = i0 + int(np.searchsorted(tw, tw[-1] - ss_len, side="left"))
+    iss = i0 + int(tw.searchsorted(tw[-1] - ss_len, side="left"))
     iss = min(iss, i1 - 1)
-    a_ss = float(np.mean(a[iss:i1]))
+    a_ss = float(a[iss:i1].sum() / (i1 - iss))
     return a0, a_ss, iss
 
 
@@ -250,17 +289,19 @@ def _settling_time(x: np.ndarray, tw: np.ndarray, mag: float, t0: float) -> floa
     0 when never outside, NaN when still outside at the window's end."""
     e = np.abs(x)
     bnd = SETTLING_BAND * mag
-    outside = e > bnd
-    if not outside.any():
+    back = (e > bnd)[::-1]
+    kb = int(back.argmax())     # the last exit counted from the end, or 0 when never outside
+    if not back[kb]:
         return 0.0
-    k = int(outside.size - 1 - np.argmax(outside[::-1]))
-    if k < outside.size - 1:
+    k = int(back.size - 1 - kb)
+    if k < back.size - 1:
         ts = tw[k] + (e[k] - bnd) / (e[k] - e[k + 1]) * (tw[k + 1] - tw[k])
         return float(ts - t0)
     return math.nan
 
 
-def _noise_floor(tw: np.ndarray, a_f: np.ndarray, iss: int, i1: int, xs: np.ndarray, mag: float) -> float:
+def _noise_floor(tw: np.ndarray, a_f: np.ndarray, iss: int, i1: int, xs: np.ndarray, mag: float,
+                 below: float = 0.0) -> float:
     """The standard deviation (m/s^2) of the tail's noise that shuffle peaks must clear, or 0.
 
     Peaks of noise are not a shuffle: in event windows of NOISE_TAIL_MIN_WINDOW or more the threshold is
@@ -275,11 +316,33 @@ def _noise_floor(tw: np.ndarray, a_f: np.ndarray, iss: int, i1: int, xs: np.ndar
     a sine that small stays under the 5 % threshold anyway) or against the response's largest swing (its
     floor under NOISE_MAX_SWING of it); otherwise it is a swing that matters (an undamped or growing
     shuffle: 5 sigma of a sine is 3.5 times its amplitude) and there is no floor.
+
+    ``below`` (m/s^2): the caller's threshold without the floor.  With NOISE_FLOOR_ESTIMATE the deviation
+    is first bounded by half the tail's range, then estimated from a closed-form least-squares line, which
+    agrees with scipy's fit to rounding (below 1e-15 of the tail's values, far inside the margins of 1e-6
+    relative and 1e-9 of its largest value allowed here); when that settles the outcome (NOISE_SIGMAS
+    times the floor stays below ``below``, or the tail is surely not noise), 0 is returned without the
+    exact fit: the caller's threshold is the same.
     """
     noise = 0.0
     if tw[-1] - tw[0] >= NOISE_TAIL_MIN_WINDOW and i1 - iss >= 10 and xs.size:
-        noise = float(np.std(_sig.detrend(a_f[iss:i1])))
-        swing = float(np.max(np.abs(xs)))
+        tail = a_f[iss:i1]
+        swing = float(np.abs(xs).max())
+        if NOISE_FLOOR_ESTIMATE:
+            t_hi, t_lo = float(tail.max()), float(tail.min())
+            slack = 1e-9 * max(abs(t_hi), abs(t_lo))
+            # at most half the range (Popoviciu: the deviation about the mean is, and about a line it is less)
+            if NOISE_SIGMAS * (0.5 * (t_hi - t_lo) * (1.0 + 1e-6) + slack) < below:
+                return 0.0
+            k, kk = _detrend_ramp(tail.size)
+            xm = tail - tail.sum() / tail.size
+            r = xm - k * (np.dot(k, xm) / kk)
+            est = math.sqrt(float(np.dot(r, r)) / r.size)
+            lo, hi = est * (1.0 - 1e-6) - slack, est * (1.0 + 1e-6) + slack
+            if NOISE_SIGMAS * hi < below or (lo > NOISE_MAX_FRACTION * mag
+                                             and NOISE_SIGMAS * lo > NOISE_MAX_SWING * swing):
+                return 0.0
+        noise = float(np.std(_sig.detrend(tail)))
         if not (noise <= NOISE_MAX_FRACTION * mag or NOISE_SIGMAS * noise <= NOISE_MAX_SWING * swing):
             noise = 0.0
     return noise
@@ -298,19 +361,30 @@ def _shuffle_extrema(xs: np.ndarray, prom: float) -> tuple[np.ndarray, np.ndarra
     return _merge_shallow(xs, kmax, prom), _merge_shallow(-xs, kmin, prom)
 
 
+def _refine_one(ym: float, y0: float, yp: float) -> float:
+    """The value of :func:`_refine` at one inner sample ``y0`` between ``ym`` and ``yp`` (the same arithmetic,
+    on Python floats)."""
+    den = ym - 2.0 * y0 + yp
+    p = 0.5 * (ym - yp) / den if den != 0 else 0.0
+    p = min(max(p, -0.5), 0.5)
+    return y0 - 0.25 * (ym - yp) * p
+
+
 def _first_shuffle_pp(xs: np.ndarray, kmax: np.ndarray, kmin: np.ndarray) -> float:
     """The first maximum of ``xs`` minus the next minimum (m/s^2; sub-sample refined); 0 without a maximum."""
     if kmax.size == 0:
         return 0.0
-    m = kmax[0]
-    _, vmax = _refine(xs, kmax[:1])
+    m = int(kmax[0])
+    n = xs.size
+    vmax = _refine_one(float(xs[m - 1]), float(xs[m]), float(xs[m + 1])) if 0 < m < n - 1 else float(xs[m])
     later = kmin[kmin > m]
     if later.size:
-        _, vmin = _refine(-xs, later[:1])
-        vmin = -vmin
+        j = int(later[0])
+        # refined on -xs, as the minima were found
+        vmin = -_refine_one(-float(xs[j - 1]), -float(xs[j]), -float(xs[j + 1])) if 0 < j < n - 1 else float(xs[j])
     else:
-        vmin = np.array([np.min(xs[m:])])
-    return float(vmax[0] - vmin[0])
+        vmin = float(xs[m:].min())
+    return float(vmax - vmin)
 
 
 def _frequency_and_damping(xs: np.ndarray, kmax: np.ndarray, prom: float, fs: float, band, out: dict) -> None:
@@ -336,7 +410,7 @@ def _event_core(
     t: np.ndarray,
     a: np.ndarray,
     a_f: np.ndarray,
-    jerk: np.ndarray,
+    abs_jerk: np.ndarray,
     a_w: np.ndarray,
     fs: float,
     t0: float,
@@ -348,7 +422,7 @@ def _event_core(
 ) -> dict:
     """The indices of one event (see :func:`event_indices`) on the prepared trace and its derived signals.
 
-    ``a_f``, ``jerk`` and ``a_w`` are the low-passed acceleration, its derivative and the Wd-weighted
+    ``a_f``, ``abs_jerk`` and ``a_w`` are the low-passed acceleration, its derivative's magnitude and the Wd-weighted
     acceleration of the whole trace (:func:`_derived`); the event's window is ``[t0, t_end]`` (s).  The
     steps: the window and its levels (:func:`_levels`), the indices that need no step size, then with a
     step of at least ``min_delta`` the delay and rise (:func:`_delay_and_rise`), the overshoot and
@@ -358,8 +432,8 @@ def _event_core(
     (:func:`_frequency_and_damping`).
     """
     out = _nan_event(t0, t_end)
-    i0 = int(np.searchsorted(t, t0, side="left"))
-    i1 = int(np.searchsorted(t, t_end, side="right"))
+    i0 = int(t.searchsorted(t0, side="left"))
+    i1 = int(t.searchsorted(t_end, side="right"))
     if i1 - i0 < 4:
         return out
     tw = t[i0:i1]
@@ -368,8 +442,9 @@ def _event_core(
     out.update(a0=a0, a_ss=a_ss, delta=delta)
 
     # indices that do not need delta
-    out["peak_jerk"] = float(np.max(np.abs(jerk[i0:i1])))
-    out["vdv"] = float(iso2631.vdv(a_w[i0:i1], fs, name=None))
+    out["peak_jerk"] = float(abs_jerk[i0:i1].max())
+    sq = a_w[i0:i1] * a_w[i0:i1]
+    out["vdv"] = float(((sq * sq).sum() / fs) ** 0.25)       # iso2631.vdv of the window's a_w
     out["shuffle_band_energy"] = _band_energy(a[i0:i1], fs, band, energy_taper)
 
     if not (abs(delta) >= min_delta and math.isfinite(delta)):
@@ -380,7 +455,7 @@ def _event_core(
 
     # sign-aware deviation from the new level
     x = (a_f[i0:i1] - a_ss) * sgn
-    out["overshoot"] = float(np.max(x)) / mag
+    out["overshoot"] = float(x.max()) / mag
     out["settling_time"] = _settling_time(x, tw, mag, t0)
 
     # shuffle: extrema of x after the 90 % crossing
@@ -389,7 +464,8 @@ def _event_core(
     xs = x[max(k90 - j0, 0):]
     if xs.size < 3:
         return out
-    prom = max(peak_threshold * mag, NOISE_SIGMAS * _noise_floor(tw, a_f, iss, i1, xs, mag))
+    base = peak_threshold * mag
+    prom = max(base, NOISE_SIGMAS * _noise_floor(tw, a_f, iss, i1, xs, mag, below=base))
     kmax, kmin = _shuffle_extrema(xs, prom)
     out["first_shuffle_pp"] = _first_shuffle_pp(xs, kmax, kmin)
     _frequency_and_damping(xs, kmax, prom, fs, band, out)
@@ -401,6 +477,43 @@ def _derived(a: np.ndarray, fs: float, fc: float | None):
     jerk = np.gradient(a_f, 1.0 / fs)
     a_w = iso2631.weight(a, fs, "Wd")
     return a_f, jerk, a_w
+
+
+@dataclass(frozen=True)
+class PreparedTrace:
+    """A validated trace and the signals every index is read from (see :func:`prepare_trace`)."""
+
+    t: np.ndarray       # s, uniform
+    a: np.ndarray       # m/s^2
+    fs: float           # Hz, (n - 1) / (t[-1] - t[0])
+    fc: float | None    # Hz, the low-pass cut-off (None: none)
+    a_f: np.ndarray     # m/s^2, zero-phase low-passed a
+    jerk: np.ndarray    # m/s^3, d a_f / dt
+    a_w: np.ndarray     # m/s^2, Wd-weighted a
+
+
+def prepare_trace(t, a, fc: float | None = 10.0) -> PreparedTrace | None:
+    """The trace checked and its derived signals computed once, for :func:`trace_indices` and other readers.
+
+    Parameters
+    ----------
+    t, a : array_like
+        Uniformly sampled time (s) and acceleration (m/s^2).
+    fc : float or None
+        Cut-off of the zero-phase low-pass (Hz), see :func:`lowpass_zero_phase`.
+
+    Returns
+    -------
+    PreparedTrace or None
+        None for an unusable trace (too short, non-finite, not increasing).
+    """
+    prep = _prepare(t, a)
+    if prep is None:
+        return None
+    t, a, fs = prep
+    with np.errstate(all="ignore"):
+        a_f, jerk, a_w = _derived(a, fs, fc)
+    return PreparedTrace(t, a, fs, fc, a_f, jerk, a_w)
 
 
 def event_indices(
@@ -462,7 +575,7 @@ def event_indices(
     a_f, jerk, a_w = _derived(a, fs, fc)
     with np.errstate(all="ignore"):
         return _event_core(
-            t, a, a_f, jerk, a_w, fs, t0, t_end, band, min_delta, peak_threshold, energy_taper
+            t, a, a_f, np.abs(jerk), a_w, fs, t0, t_end, band, min_delta, peak_threshold, energy_taper
         )
 
 
@@ -596,6 +709,7 @@ def trace_indices(
     peak_threshold: float = 0.05,
     threshold: float = 0.3,
     energy_taper: float | None = 0.05,
+    prepared: PreparedTrace | None = None,
 ) -> dict:
     """Whole-trace indices plus the indices of the first event.
 
@@ -621,6 +735,9 @@ def trace_indices(
         As :func:`event_indices` takes them.
     threshold : float
         The detector's smallest step (m/s^2) when ``events`` is None.
+    prepared : PreparedTrace, optional
+        :func:`prepare_trace` of this ``(t, a)`` with this ``fc``, when the caller has it (the signals are
+        then not computed again); None, or one with another ``fc``: computed here.
 
     Returns
     -------
@@ -631,17 +748,15 @@ def trace_indices(
     for k in EVENT_KEYS:
         out[_RENAMED.get(k, k)] = math.nan
     out["events"] = []
-    prep = _prepare(t, a)
-    if prep is None:
+    if prepared is None or prepared.fc != fc:
+        prepared = prepare_trace(t, a, fc)
+    if prepared is None:
         return out
-    t, a, fs = prep
+    t, a, fs, a_f, jerk, a_w = prepared.t, prepared.a, prepared.fs, prepared.a_f, prepared.jerk, prepared.a_w
     with np.errstate(all="ignore"):
-        a_f, jerk, a_w = _derived(a, fs, fc)
-        out["vdv"] = float(iso2631.vdv(a_w, fs, name=None))
-        out["rms_w"] = float(iso2631.rms(a_w))
-        out["mtvv"] = float(iso2631.running_rms_mtvv(a_w, fs, 1.0))
-        out["crest_factor"] = float(iso2631.crest_factor(a_w))
-        out["peak_jerk"] = float(np.max(np.abs(jerk)))
+        out["vdv"], out["rms_w"], out["mtvv"], out["crest_factor"] = iso2631.comfort_figures(a_w, fs, 1.0)
+        abs_jerk = np.abs(jerk)
+        out["peak_jerk"] = float(abs_jerk.max())
 
         if events is None:
             t0s, bad = _detect(t, a, jerk, fs, threshold, 0.5), []
@@ -651,7 +766,7 @@ def trace_indices(
         for i, t0 in enumerate(t0s):
             t_end = t0s[i + 1] if i + 1 < len(t0s) else float(t[-1])
             if t[0] <= t0 < t[-1] and t_end > t0:
-                evs.append(_event_core(t, a, a_f, jerk, a_w, fs, t0, t_end, band, min_delta, peak_threshold,
+                evs.append(_event_core(t, a, a_f, abs_jerk, a_w, fs, t0, t_end, band, min_delta, peak_threshold,
                                        energy_taper))
             else:
                 evs.append(_nan_event(t0, t_end))

@@ -45,6 +45,8 @@ __all__ = [
     "running_rms",
     "running_rms_mtvv",
     "crest_factor",
+    "comfort_figures",
+    "clear_caches",
 ]
 
 #: Quality factor of the band-limiting high- and low-pass (Butterworth).
@@ -257,6 +259,11 @@ def _fft_response(name: str, fs: float, m: int) -> np.ndarray:
     return h
 
 
+def clear_caches() -> None:
+    """Forget the cached weighting responses (the results do not depend on them; the tests check that)."""
+    _fft_response.cache_clear()
+
+
 def _check_fs(fs: float) -> float:
     fs = float(fs)
     if not (math.isfinite(fs) and fs > 0.0):
@@ -294,25 +301,25 @@ def weight(a, fs: float, name: str = "Wd", initial: str = "steady") -> np.ndarra
     """
     key = _canonical(name)
     fs = _check_fs(fs)
-    x = np.array(a, dtype=float, copy=True)
+    x = np.asarray(a, dtype=float)
     if x.ndim == 0:
         raise ValueError("weight() needs a 1-D (or batched) time history")
     n = x.shape[-1]
     if n == 0:
-        return x
-    if initial == "steady":
-        x -= x[..., :1]
-    elif initial != "rest":
+        return x.copy()
+    if initial not in ("steady", "rest"):
         raise ValueError(f"initial must be 'steady' or 'rest', got {initial!r}")
     tail = int(math.ceil(_tail_seconds(key) * fs))
     hold = tail // 2
     m = _fft.next_fast_len(n + hold + tail, real=True)
     xp = np.zeros(x.shape[:-1] + (m,))
     xp[..., :n] = x
-    xp[..., n : n + hold] = x[..., -1:]
+    if initial == "steady":
+        xp[..., :n] -= x[..., :1]
+    xp[..., n : n + hold] = xp[..., n - 1 : n]
     spec = _fft.rfft(xp, axis=-1)
     spec *= _fft_response(key, fs, m)
-    return _fft.irfft(spec, n=m, axis=-1)[..., :n]
+    return _fft.irfft(spec, n=m, axis=-1, overwrite_x=True)[..., :n]
 
 
 def vdv(a, fs: float, name: str | None = "Wd") -> np.ndarray | float:
@@ -423,6 +430,46 @@ def crest_factor(a_w) -> np.ndarray | float:
     with np.errstate(divide="ignore", invalid="ignore"):
         cf = np.where(r > 0, np.max(np.abs(x), axis=-1) / np.where(r > 0, r, 1.0), np.nan)
     return _scalar(cf)
+
+
+def comfort_figures(a_w, fs: float, tau: float = 1.0) -> tuple[float, float, float, float]:
+    """:func:`vdv`, :func:`rms`, :func:`running_rms_mtvv` and :func:`crest_factor` of one weighted record.
+
+    The same values as the four functions give (the same operations), with ``a_w^2`` formed once.
+
+    Parameters
+    ----------
+    a_w : array_like
+        Weighted acceleration (m/s^2), 1-D.
+    fs : float
+        Sampling rate (Hz).
+    tau : float
+        Integration time of the running r.m.s. (s).
+
+    Returns
+    -------
+    (float, float, float, float)
+        VDV (m/s^1.75), r.m.s. (m/s^2), MTVV (m/s^2), crest factor; NaN each for an empty record (the
+        crest factor also for an all-zero one).
+    """
+    fs = _check_fs(fs)
+    x = np.asarray(a_w, dtype=float)
+    if x.ndim != 1:
+        raise ValueError("comfort_figures() needs a 1-D record")
+    n = x.size
+    if n == 0:
+        return math.nan, math.nan, math.nan, math.nan
+    sq = x * x
+    v = float(((sq * sq).sum() / fs) ** 0.25)
+    r = np.sqrt(sq.sum() / n)
+    m = max(1, int(round(tau * fs)))
+    if n < m:
+        mtvv = float(r)
+    else:
+        c = np.concatenate([np.zeros(1), np.cumsum(sq)])
+        mtvv = float(np.sqrt(np.maximum(((c[m:] - c[:-m]) / m).max(), 0.0)))   # sqrt is monotonic
+    cf = float(np.abs(x).max() / r) if r > 0 else math.nan
+    return v, float(r), mtvv, cf
 
 
 def _scalar(x):

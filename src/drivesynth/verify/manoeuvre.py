@@ -43,6 +43,12 @@ import numpy as np
 
 from drivesynth.base.signal import lowpass_zero_phase
 from drivesynth.models.detailed import layout as L
+from drivesynth.verify.indices import PreparedTrace
+
+#: the low-pass of the shunt's jerk and the post-shift peak-to-peak [Hz] (the pedal-step indices' own)
+FC = 10.0
+#: the backlash FSM's Free state (verify.backlash: 0 Coupled-Down, 1 Free, 2 Coupled-Up)
+FREE = 1
 
 #: the judged / plotted indices, then the window they were taken over
 MANOEUVRE_INDEX_KEYS = ("manoeuvre_time", "lockup", "manoeuvre_peak_jerk", "manoeuvre_impact_speed",
@@ -55,12 +61,14 @@ SHUNT_WINDOW = 0.3
 POST_WINDOW = 1.0
 
 
-def is_manoeuvre(scen) -> bool:
+def is_manoeuvre(scen, inputs: dict | None = None) -> bool:
     """Whether a scenario shifts, opens / closes the clutch or launches.
 
     Parameters
     ----------
     scen : Scenario
+    inputs : dict, optional
+        ``scen.sample_inputs()`` when the caller has it.
 
     Returns
     -------
@@ -69,11 +77,11 @@ def is_manoeuvre(scen) -> bool:
     """
     if scen.initial.clutch != "close":
         return True
-    u = scen.sample_inputs(scen.n_samples)
+    u = scen.sample_inputs(scen.n_samples) if inputs is None else inputs
     return bool(np.any(u["gear"] != u["gear"][0]) or np.any(u["P_clutch"] != u["P_clutch"][0]))
 
 
-def manoeuvre_start(scen, plan_start: float | None = None) -> float:
+def manoeuvre_start(scen, plan_start: float | None = None, inputs: dict | None = None) -> float:
     """``man_t0`` (see the module docstring).
 
     Parameters
@@ -81,6 +89,8 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
     scen : Scenario
     plan_start : float, optional
         The plan's ``t_start`` (s) for a ``plan =`` scenario.
+    inputs : dict, optional
+        ``scen.sample_inputs()`` when the caller has it.
 
     Returns
     -------
@@ -89,9 +99,11 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
     """
     if plan_start is not None:
         return float(plan_start)
-    if not is_manoeuvre(scen):
+    if inputs is None:
+        inputs = scen.sample_inputs(scen.n_samples)
+    if not is_manoeuvre(scen, inputs):
         return math.nan
-    u = scen.sample_inputs(scen.n_samples)
+    u = inputs
     names = ("P_clutch",) if scen.initial.clutch != "close" else ("T_e", "P_clutch", "gear")
     first = scen.n_samples
     for nm in names:
@@ -104,7 +116,8 @@ def manoeuvre_start(scen, plan_start: float | None = None) -> float:
     return first * scen.dt
 
 
-def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | None = None) -> dict[str, float]:
+def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | None = None, *,
+                      inputs: dict | None = None, prepared: PreparedTrace | None = None) -> dict[str, float]:
     """The manoeuvre columns of one case (:data:`MANOEUVRE_KEYS`) from its H_M result.
 
     Parameters
@@ -117,6 +130,11 @@ def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | 
         The plan's ``t_start`` (s), see :func:`manoeuvre_start`.
     idle : float, optional
         The engine's idle speed (rad/s), for ``omega_e_min_idle`` (NaN without it).
+    inputs : dict, optional
+        ``scen.sample_inputs()`` when the caller has it.
+    prepared : PreparedTrace, optional
+        :func:`~drivesynth.verify.indices.prepare_trace` of ``res.t`` and ``res["a_vehicle"]``, when the
+        caller has it: its low-pass is used when it was made at this function's rate and cut-off.
 
     Returns
     -------
@@ -124,31 +142,35 @@ def manoeuvre_indices(res, scen, plan_start: float | None = None, idle: float | 
         Index -> value (units in the module docstring); all NaN when the case is not a manoeuvre.
     """
     out = {k: math.nan for k in MANOEUVRE_KEYS}
-    t0 = manoeuvre_start(scen, plan_start)
+    t0 = manoeuvre_start(scen, plan_start, inputs)
     if math.isnan(t0):
         return out
     t = res.t
-    ev = res.events_table()
-    ends = [e["time"] for e in ev if e["time"] >= t0 - 1e-9 and (
-        e["fsm"] == "gearbox" or (e["fsm"] == "clutch" and e["to"] == "Close"))]
+    # the event log's columns: time, FSM, from, to, value (SimulationResult.events)
+    ev = np.asarray(res.events, dtype=float).reshape(-1, 5)
+    ev_t, ev_f, ev_to = ev[:, 0], ev[:, 1].astype(np.int64), ev[:, 3].astype(np.int64)
+    end = (ev_t >= t0 - 1e-9) & ((ev_f == L.M_GEAR) | ((ev_f == L.M_CLUTCH) & (ev_to == L.CLUTCH_CLOSE)))
+    ends = ev_t[end]
     cl = res["clutch"]
     locked = bool(cl[-1] == L.CLUTCH_CLOSE and res["gearbox"][-1] != 0)
     out["man_t0"] = t0
     out["lockup"] = 1.0 if locked else 0.0
-    t1 = max(ends) if ends else math.nan
+    t1 = max(ends.tolist()) if ends.size else math.nan
     if locked and not math.isnan(t1):
         out["man_t1"] = t1
         out["manoeuvre_time"] = t1 - t0
     t_hi = (t1 if not math.isnan(t1) else t[-1]) + SHUNT_WINDOW
     a = res["a_vehicle"]
     fs = 1.0 / (t[1] - t[0])
-    af = lowpass_zero_phase(a, fs, 10.0)
+    if prepared is not None and prepared.fc == FC and prepared.fs == fs and prepared.a_f.size == t.size:
+        af = prepared.a_f
+    else:
+        af = lowpass_zero_phase(a, fs, FC)
     jf = np.gradient(af, t)
     m = (t >= t0) & (t <= t_hi)
     out["manoeuvre_peak_jerk"] = float(np.max(np.abs(jf[m]))) if np.any(m) else math.nan
-    imp = [abs(float(e.get("value", 0.0))) for e in ev if e["fsm"] == "backlash" and e["to"] != "Free"
-           and t0 - 1e-9 <= e["time"] <= t_hi]
-    out["manoeuvre_impact_speed"] = max(imp, default=0.0)
+    hit = (ev_f == L.M_BACKLASH) & (ev_to != FREE) & (t0 - 1e-9 <= ev_t) & (ev_t <= t_hi)
+    out["manoeuvre_impact_speed"] = max((abs(v) for v in ev[hit, 4].tolist()), default=0.0)
     if not math.isnan(out["man_t1"]):
         mp = (t >= t1) & (t <= t1 + POST_WINDOW)
         out["post_shift_pp"] = float(np.ptp(af[mp])) if np.count_nonzero(mp) > 1 else math.nan
