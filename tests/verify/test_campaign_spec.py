@@ -108,7 +108,7 @@ BAD_CAMPAIGNS = [
      "controllers.damper: gain file not found"),
     ('"body.M_v" = {', '"body.Mv" = {', 'sweep[0].random."body.Mv": unknown key'),
     ('"inputs.t_engine" = { uniform = [20.0, 110.0] }', '"inputs.T_e" = { uniform = [20.0, 110.0] }',
-     'sweep[0].random."inputs.T_e": unknown scenario parameter'),
+     'sweep[0].random."inputs.T_e": unknown case parameter'),
     ('uniform = [1100.0, 1450.0]', 'uniform = [-5.0, 1450.0]', "body.M_v: must be > 0"),
     ('uniform = [1100.0, 1450.0]', 'gauss = [1.0, 2.0]', 'sweep[0].random."body.M_v".gauss: unknown key'),
     ('points = [[2, 30.0], [3, 50.0]]', 'points = [[5, 20.0]]', "sweep[0].points[0]: gear 5 at 20.0 km/h"),

@@ -8,6 +8,7 @@ and the run is killed in a ``finally``.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import signal
 import subprocess
@@ -20,6 +21,8 @@ from verify_helpers import SMALL, write
 
 from drivesynth.base.errors import InputError
 from drivesynth.cli import main
+from drivesynth.spec import load_campaign
+from drivesynth.verify.cases import expand
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
@@ -107,16 +110,68 @@ def test_signal_during_the_sweep(tmp_path, sig, count, code):
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == code, err
         lines = err.strip().splitlines()
-        assert lines == [f"drivesynth: interrupted; nothing written, {out} is as it was"], err
+        assert len(lines) == 1 and lines[0].startswith(f"drivesynth: interrupted; nothing written, {out} is as "
+                                                       "it was"), err
         assert "Traceback" not in err
         deadline = time.monotonic() + 10
         while any(alive(k) for k in kids) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not [k for k in kids if alive(k)]
         assert hashes(out) == before
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "out"]
+        # beside the folder only the finished cases' cache (for --resume), nothing else
+        assert sorted(p.name for p in tmp_path.iterdir()) in (["c.toml", "out"], [".out.cases", "c.toml", "out"])
     finally:
         stop(proc, kids)
+
+
+def cached_rows(out: Path) -> int:
+    try:
+        return len((out.parent / f".{out.name}.cases" / "rows.jsonl").read_text().splitlines())
+    except OSError:
+        return 0
+
+
+def test_resume_after_an_interruption_gives_the_uninterrupted_bytes(tmp_path, capsys):
+    out = tmp_path / "out"
+    proc = start(tmp_path, out)
+    kids: set[int] = set()
+    try:
+        kids = wait_for_workers(proc)
+        deadline = time.monotonic() + 300
+        while cached_rows(out) < 40 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 130, err
+        assert "finished cases kept for the same command with --resume" in err, err
+    finally:
+        stop(proc, kids)
+    kept = cached_rows(out)
+    assert 40 <= kept < 240 and not out.exists()
+    camp = tmp_path / "c.toml"
+    assert main(["verify", str(camp), "--out", str(out), "--workers", "2", "--no-report", "--resume"]) == 0
+    said = capsys.readouterr().out
+    assert f"{kept} of them read back from the interrupted run" in said, said
+    assert not (tmp_path / ".out.cases").exists()            # a completed run removes its cache
+    whole = tmp_path / "whole"
+    assert main(["verify", str(camp), "--out", str(whole), "--workers", "1", "--no-report"]) == 0
+    assert (out / "indices.csv").read_bytes() == (whole / "indices.csv").read_bytes()
+    ja, jb = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
+    ja.pop("run"), jb.pop("run")
+    assert ja == jb
+
+
+def test_resume_ignores_a_cache_of_another_campaign(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["verify", str(write(tmp_path, TINY)), "--out", str(out), "--workers", "1", "--no-report"]) == 0
+    cache = tmp_path / ".out.cases"
+    cache.mkdir()
+    (cache / "key.json").write_text('{"key": "another"}\n')
+    (cache / "rows.jsonl").write_text('{"case": 0, "vdv": 1.0}\n')
+    assert main(["verify", str(tmp_path / "c.toml"), "--out", str(out), "--workers", "1", "--no-report",
+                 "--resume"]) == 0
+    assert "read back" not in capsys.readouterr().out and not cache.exists()
 
 
 def test_signal_during_the_report(tmp_path):
@@ -131,7 +186,7 @@ def test_signal_during_the_report(tmp_path):
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:          # the report's pool, drawing in the staged folder
             assert proc.poll() is None, proc.communicate()
-            staged = [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
+            staged = [p for p in tmp_path.iterdir() if p.name.startswith(".out.") and p.name.endswith(".partial")]
             kids = children(proc.pid)
             if staged and (staged[0] / "summary.json").exists() and len(kids) >= 2:
                 break
@@ -141,13 +196,15 @@ def test_signal_during_the_report(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err
-        assert err.strip().splitlines() == [f"drivesynth: interrupted; nothing written, {out} is as it was"]
+        n = len(expand(load_campaign(camp)))          # every case finished: only the report was cut short
+        assert err.strip().splitlines() == [f"drivesynth: interrupted; nothing written, {out} is as it was; "
+                                            f"{n} finished cases kept for the same command with --resume"]
         deadline = time.monotonic() + 10
         while any(alive(k) for k in kids) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert not [k for k in kids if alive(k)]
         assert hashes(out) == before
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "out"]
+        assert sorted(p.name for p in tmp_path.iterdir()) == [".out.cases", "c.toml", "out"]
     finally:
         stop(proc, kids)
 
@@ -195,4 +252,11 @@ def test_rerun_replaces_the_folder_and_a_failed_report_keeps_it(tmp_path, capsys
     monkeypatch.setattr(report_html, "write_report", broken)
     assert main(["verify", camp, "--out", str(out), "--workers", "1"]) == 2
     assert hashes(out) == before
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("drivesynth: error: report failed; ") and "--resume" in err[0], err
+    # the finished cases are kept beside the folder: the same command with --resume redraws only the report
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.cases", "c.toml", "out"]
+    monkeypatch.undo()
+    assert main(["verify", camp, "--out", str(out), "--workers", "1", "--resume"]) in (0, 1)
+    assert "read back from the interrupted run" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "out"]

@@ -1,7 +1,7 @@
 """The ``falsify`` verb: search every closed-loop target's worst case inside the campaign's box.
 
     drivesynth falsify CAMPAIGN [--budget N] [--controller NAME ...] [--requirement ID ...]
-                       [--method random|de|cma] [--seed S] [--out DIR] [--workers N] [--json]
+                       [--method random|de|cma] [--seed S] [--out DIR] [--workers N] [--scheduler ADDR] [--json]
 
 Writes DIR/falsification.json (default reports/<campaign>-falsify/) and one counterexample campaign per
 violated requirement and target beside it (``drivesynth verify FILE`` runs it). Exit status: 0 no
@@ -34,7 +34,11 @@ def _line(r) -> str:
 
 
 def cmd_falsify(args) -> int:
+    from drivesynth.base.errors import InputError
     from drivesynth.verify.falsify import falsify  # the options are checked there (bad input: exit 2)
+
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("--workers with --scheduler: the Dask cluster has its own workers; fix: drop --workers")
     from drivesynth.verify.run import to_json
 
     def on_target(r) -> None:
@@ -43,7 +47,7 @@ def cmd_falsify(args) -> int:
 
     f = falsify(args.campaign, budget=args.budget, method=args.method, seed=args.seed,
                 controllers=args.controller, requirements=args.requirement, out=args.out, workers=args.workers,
-                on_target=on_target, progress=None)
+                scheduler=args.scheduler, on_target=on_target, progress=None)
     if args.json:
         print(to_json(f.summary), end="")
         return f.exit_code
@@ -70,5 +74,6 @@ def add_parsers(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="output folder (default: reports/<campaign>-falsify/)")
     s.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes for each batch of runs (default: all cores; 1: serially)")
+    s.add_argument("--scheduler", metavar="ADDR", help="run on a Dask distributed scheduler, e.g. tcp://host:8786")
     s.add_argument("--json", action="store_true", help="print falsification.json on stdout")
     s.set_defaults(func=cmd_falsify)

@@ -65,7 +65,11 @@ def cmd_verify(args) -> int:
     if args.trace is not None and args.case is None:
         raise InputError("--trace: only with --case; fix: add --case ID to replay one case and write its trace")
     if args.case is not None:
-        return _replay(args, as_campaign(args.campaign))
+        from drivesynth.cli.model import warn_campaign
+
+        camp = as_campaign(args.campaign)
+        warn_campaign(camp)
+        return _replay(args, camp)
     if args.scheduler is not None and args.workers is not None:
         raise InputError("--workers with --scheduler: the Dask cluster has its own workers; fix: drop --workers")
     if args.campaign is None:
@@ -74,10 +78,19 @@ def cmd_verify(args) -> int:
         from drivesynth.synth.registry import ensure_designs
 
         ensure_designs(campaign_path(None))
+    from drivesynth.cli.model import warn_campaign
+
+    camp = as_campaign(args.campaign)
+    warn_campaign(camp)
     timing: dict[str, float] = {}
     finish = None if getattr(args, "no_report", False) else _report_writer(args.workers, timing)
-    v = verify_campaign(args.campaign, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                        finish=finish, max_cases=_max_cases(args))
+    budget = getattr(args, "search_budget", None)
+    if budget is not None and budget < 0:
+        raise InputError(f"--search-budget {budget}: must be >= 0; fix: give the runs per closed-loop target "
+                         "(0: no search)")
+    v = verify_campaign(camp, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                        finish=finish, max_cases=_max_cases(args), search_budget=budget,
+                        resume=getattr(args, "resume", False))
     report_s = timing.get("report_s")
     if args.json:
         print(to_json(v.summary), end="")
@@ -86,22 +99,12 @@ def cmd_verify(args) -> int:
     run = s["run"]
     how = f"Dask {args.scheduler}" if args.scheduler else f"{run['workers']} worker(s)"
     print(f"campaign {v.campaign.name}: {len(v.rows)} cases on H_M in {v.wall_s:.1f} s "
-          f"({run['scenarios_per_s']:.1f} cases/s, {how})")
+          f"({run['scenarios_per_s']:.1f} cases/s, {how})"
+          + (f"; {v.resumed} of them read back from the interrupted run" if v.resumed else ""))
     bad = {k: n for k, n in s["simulation"]["status"].items() if k != "ok"}
     if bad:
         print("  simulation status: " + ", ".join(f"{k}: {n}" for k, n in sorted(s["simulation"]["status"].items())))
-    w = max((len(r["id"]) for r in v.verdicts), default=10)
-    conf = s.get("evidence", {}).get("confidence", 0.95)
-    print(f"  {'requirement':<{w}}  verdict   cases  failed  {'worst':>10}  {'limit':>10}  margin    "
-          f"P(viol) <=  worst case")
-    for r in v.verdicts:
-        lim = f"{'<=' if r['sense'] == 'max' else '>='} {_fmt(r['threshold'])}"
-        wc = r["worst_case"]["case_id"] if r["worst_case"] else "-"
-        pv = _pct(r.get("p_violation_upper"))
-        print(f"  {r['id']:<{w}}  {r['verdict']:<8}  {r['n_cases']:>5}  {r['n_failed']:>6}  "
-              f"{_fmt(r['worst_value']):>10}  {lim:>10}  {_fmt(r['margin']):<8}  {pv:>10}  {wc}")
-    print(f"  (P(viol) <=: the {100 * conf:g} % Clopper-Pearson upper bound on the probability that a case\n"
-          "   drawn as the campaign draws them violates the requirement)")
+    _print_verdicts(v.verdicts, s)
     ops = s.get("evidence", {}).get("operating_points")
     if ops and ops["n_thin"]:
         few = ops["points"][0]
@@ -123,10 +126,66 @@ def cmd_verify(args) -> int:
     if v.passed:
         print(f"PASS: {len(v.verdicts)} requirements")
     else:
+        first = next(r for r in v.verdicts if r["verdict"] == "fail")
         print(f"FAIL: {s['n_failed']} of {len(v.verdicts)} requirements "
-              f"(replay a worst case with: "
-              f"{next(r for r in v.verdicts if r['verdict'] == 'fail')['worst_case']['replay']})")
+              f"(replay a worst case with: {_replay_command(first, v.out)})")
     return v.exit_code
+
+
+def _rel(m) -> str:
+    """A normalised margin for the console, as a percentage of the limit ("-" for none)."""
+    return "-" if m is None else f"{100 * m:+.3g} %"
+
+
+def _print_verdicts(verdicts: list[dict], s: dict) -> None:
+    """The verdict table: per requirement the sampled cases, the search and the replays."""
+    w = max((len(r["id"]) for r in verdicts), default=10)
+    conf = s.get("evidence", {}).get("confidence", 0.95)
+    fz = s.get("falsification")
+    searched = fz is not None and "runs" in fz
+    head = (f"  {'requirement':<{w}}  verdict   cases  failed  {'worst':>10}  {'limit':>10}  margin    "
+            f"P(viol) <=")
+    if searched:
+        head += "  sampled   searched  runs"
+    print(head + "  worst case")
+    for r in verdicts:
+        lim = f"{'<=' if r['sense'] == 'max' else '>='} {_fmt(r['threshold'])}"
+        wc = r["worst_case"]["case_id"] if r["worst_case"] else "-"
+        pv = _pct(r.get("p_violation_upper"))
+        line = (f"  {r['id']:<{w}}  {r['verdict']:<8}  {r['n_cases']:>5}  {r['n_failed']:>6}  "
+                f"{_fmt(r['worst_value']):>10}  {lim:>10}  {_fmt(r['margin']):<8}  {pv:>10}")
+        if searched:
+            sr = r.get("search") or {}
+            line += f"  {_rel(r.get('sampling_margin')):>8}  {_rel(sr.get('worst_margin')):>8}  {sr.get('runs', 0):>5}"
+            if sr.get("violated"):
+                wc = f"{wc}; search: {sr['worst_target']} -> {sr['counterexamples'][0]}"
+        bad = (r.get("replay") or {}).get("failed")
+        if bad:
+            wc = f"{wc}; fails again on {', '.join(bad)}"
+        print(f"{line}  {wc}")
+    print(f"  (P(viol) <=: the {100 * conf:g} % Clopper-Pearson upper bound on the probability that a case\n"
+          "   drawn as the campaign draws them violates the requirement"
+          + (";\n   sampled / searched: the worst margin in % of the limit over the sampled cases and over the "
+             "worst-case\n   search of every closed-loop target's box, runs: the search's runs where it applies)"
+             if searched else ")"))
+    if fz is not None:
+        if searched:
+            print(f"  search: {fz['runs']} runs over {fz['n_targets']} closed-loop targets ({fz['method']}, "
+                  f"{fz['budget']} each, seed {fz['seed']}), {fz['n_violated']} violated")
+        if fz["replayed"]:
+            nbad = sum(1 for x in fz["replayed"] if x["failed"])
+            print(f"  counterexamples replayed: {len(fz['replayed'])} files, {nbad} failing")
+
+
+def _replay_command(r: dict, out) -> str:
+    """The command that shows a failing requirement's worst case: a sampled case, else a counterexample."""
+    if r.get("sampling_verdict", r["verdict"]) == "fail" and r.get("worst_case"):
+        return r["worst_case"]["replay"]
+    cx = (r.get("search") or {}).get("counterexamples") or []
+    if cx:
+        return f"drivesynth verify {Path(out) / cx[0] if out is not None else cx[0]}"
+    bad = (r.get("replay") or {}).get("failed") or []
+    return f"drivesynth verify {bad[0]}" if bad else "-"
 
 
 def _max_cases(args) -> int:
@@ -255,6 +314,12 @@ def add_parsers(sub) -> None:
     s.add_argument("--no-report", action="store_true", help="do not write DIR/index.html (drivesynth report DIR)")
     s.add_argument("--max-cases", type=int, metavar="N", default=None,
                    help="the most cases the campaign may expand to (default 200000; checked before any work)")
+    s.add_argument("--resume", action="store_true",
+                   help="reuse the cases an interrupted run of the same campaign, seed and code finished "
+                   "(kept beside DIR until a run completes); the results are those of an uninterrupted run")
+    s.add_argument("--search-budget", type=int, metavar="N", default=None,
+                   help="runs per closed-loop target of the campaign's [falsify] search instead of its budget "
+                   "(0: sampling only; the counterexamples it names are replayed all the same)")
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("indices", help="driveability indices of an acceleration trace (CSV)",

@@ -15,7 +15,11 @@ A campaign (``verification/campaigns/*.toml``) names
   as the replay of a shift / launch plan (``plan = "controllers/gains/shift_default.json"``);
 * ``[[sweep]]``: controllers x scenarios x operating points (gear, initial
   speed) x parameter grid x Monte Carlo draws, with sensor noise,
-  quantisation and actuator delay.
+  quantisation and actuator delay;
+* ``[falsify]`` (optional): the worst-case search ``drivesynth verify`` runs
+  beside the sampled cases (runs per closed-loop target, method, seed) and the
+  counterexample campaigns it replays every time (``replay``: files or
+  folders of them).
 
 Validation follows the vehicle and scenario specs: pydantic with unknown keys
 forbidden and one-line :class:`~drivesynth.base.errors.SpecError` messages
@@ -73,18 +77,22 @@ from drivesynth.spec.names import (
     campaign_path,
     find_file,
     find_requirements,
+    not_found,
 )
 from drivesynth.spec.plan import scenario_dict
 from drivesynth.spec.scenario import InputTable, Scenario, scenario_path
 from drivesynth.spec.sweep import (
     INPUT_PARAMETERS,
+    PEDAL_PARAMETERS,
     Distribution,
     Factor,
     GridValues,
     Sensors,
     Sweep,
+    apply_inputs,
     check_sweep_parameters,
     nominal_value,
+    range_ends,
     scale_value,
 )
 from drivesynth.spec.vehicle import Vehicle, load_vehicle
@@ -94,6 +102,8 @@ __all__ = [
     "SCENARIO_CLASSES",
     "Campaign",
     "CampaignMeta",
+    "FalsifySettings",
+    "SEARCH_METHODS",
     "ScenarioClass",
     "ScenarioEntry",
     "load_campaign",
@@ -146,7 +156,7 @@ class CampaignMeta(SpecModel):
     seed: Annotated[Int, Field(ge=0)] = Field(description="the master seed of the campaign")
     vehicle: Str = Field(default="default",
                          description='the vehicle spec: "default" or a path to a vehicle .toml')
-    requirements: tuple[Str, ...] = Field(
+    requirements: Annotated[tuple[Str, ...], Field(min_length=1)] = Field(
         default=("default",),
         description="the requirement files: names in specs/requirements/ or paths to .toml files")
 
@@ -195,6 +205,35 @@ class ScenarioEntry(SpecModel):
 
 
 # --------------------------------------------------------------------------
+# [falsify]
+# --------------------------------------------------------------------------
+
+#: The worst-case search methods (:mod:`drivesynth.verify.falsify`): uniform random sampling (the baseline),
+#: scipy's differential evolution, CMA-ES.
+SEARCH_METHODS = ("random", "de", "cma")
+
+
+class FalsifySettings(SpecModel):
+    """[falsify]: the worst-case search of every closed-loop target, run by ``drivesynth verify``."""
+
+    budget: Annotated[Int, Field(ge=1, le=100000)] = Field(
+        description="the simulated runs per closed-loop target (controller, scenario, gear of a sweep)")
+    method: Literal["random", "de", "cma"] = Field(
+        default="cma", description="the search method: random (the baseline), de or cma")
+    seed: Annotated[Int, Field(ge=0)] | None = Field(
+        default=None, description="the search seed (default: the campaign's seed)")
+    replay: tuple[Str, ...] = Field(
+        default=(), description="counterexample campaign files, or folders of them, that every run replays "
+                                "(relative to the campaign file or the repository)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _keys(cls, v: Any) -> Any:
+        forbid_unknown(v, cls, "the [falsify] table")
+        return v
+
+
+# --------------------------------------------------------------------------
 # Campaign
 # --------------------------------------------------------------------------
 
@@ -207,6 +246,8 @@ class Campaign(SpecDocument):
         description='the [controllers] table: name = "open_loop" | "gains.json" | { kind = "damper", gain = K }')
     scenarios: dict[Str, ScenarioEntry] = Field(description="the [scenarios.NAME] tables")
     sweep: Annotated[tuple[Sweep, ...], Field(min_length=1)] = Field(description="the [[sweep]] blocks")
+    falsify: FalsifySettings | None = Field(
+        default=None, description="the [falsify] table: the worst-case search verify runs beside the sampled cases")
 
     # resolved by load_campaign / resolve()
     _vehicle: Vehicle | None = PrivateAttr(default=None)
@@ -214,6 +255,7 @@ class Campaign(SpecDocument):
     _gains: dict[str, dict] = PrivateAttr(default_factory=dict)
     _requirement_paths: tuple[Path, ...] = PrivateAttr(default=())
     _plans: dict[str, dict] = PrivateAttr(default_factory=dict)   # scenario name -> {"path", "kind", "name", "t_start"}
+    _replay_paths: tuple[Path, ...] = PrivateAttr(default=())
 
     @model_validator(mode="after")
     def _cross(self) -> Campaign:
@@ -286,6 +328,11 @@ class Campaign(SpecDocument):
         """The scenarios that replay a shift / launch plan: name -> {"path", "kind", "name", "t_start" (s)}."""
         return self._plans
 
+    @property
+    def replay_paths(self) -> tuple[Path, ...]:
+        """The counterexample campaign files of ``[falsify].replay`` (folders expanded, sorted)."""
+        return self._replay_paths
+
     # -- resolution (files the campaign refers to) ---------------------------
 
     def resolve(self) -> Campaign:
@@ -317,7 +364,26 @@ class Campaign(SpecDocument):
             self._scenario_specs[name] = self._resolve_scenario(name, entry, file, base, root)
         for i, sw in enumerate(self.sweep):
             self._check_sweep(i, sw, file)
+        if self.falsify is not None:
+            self._replay_paths = self._resolve_replay(file, base, root)
         return self
+
+    def _resolve_replay(self, file: str, base: Path, root: Path | None) -> tuple[Path, ...]:
+        """The files of ``[falsify].replay``: each a campaign file or a folder of them (every ``*.toml``)."""
+        out: list[Path] = []
+        for i, name in enumerate(self.falsify.replay):
+            p = Path(name)
+            cands = [p] if p.is_absolute() else [base / p] + ([root / p] if root is not None else [])
+            hit = next((c for c in cands if c.exists()), None)
+            if hit is None:
+                where, fix = not_found(name, base, root, "counterexample campaign")
+                raise spec_error(file, f"falsify.replay[{i}]", f"no such file or folder; {where}", name,
+                                 f"give a counterexample campaign file or a folder of them; {fix}")
+            if hit.is_dir():
+                out += sorted(q.resolve() for q in hit.glob("*.toml"))
+            else:
+                out.append(hit.resolve())
+        return tuple(dict.fromkeys(out))
 
     def _resolve_vehicle(self, file: str, base: Path, root: Path | None) -> Vehicle:
         """The vehicle of ``campaign.vehicle``: the repository's default or a vehicle spec file."""
@@ -330,9 +396,9 @@ class Campaign(SpecDocument):
         else:
             vpath = find_file(self.campaign.vehicle, base, root)
             if vpath is None:
-                raise spec_error(file, vkey, "file not found", self.campaign.vehicle,
-                                 'give "default" or the path of a vehicle spec .toml (relative to the campaign '
-                                 "file or the repository)")
+                where, fix = not_found(self.campaign.vehicle, base, root, "vehicle")
+                raise spec_error(file, vkey, f"file not found; {where}", self.campaign.vehicle,
+                                 f'give "default" or the path of a vehicle spec .toml; {fix}')
         return load_vehicle(vpath)
 
     def _resolve_requirements(self, file: str, base: Path, root: Path | None) -> tuple[Path, ...]:
@@ -341,10 +407,9 @@ class Campaign(SpecDocument):
         for i, r in enumerate(self.campaign.requirements):
             p = find_requirements(r, base, root)
             if p is None:
-                known = sorted(q.stem for q in (root / REQUIREMENTS_REL).glob("*.toml")) if root else []
-                raise spec_error(file, f"campaign.requirements[{i}]", "no such requirements file or name", r,
-                                 f"give a path to a .toml file or one of the names in specs/requirements/: "
-                                 f"{', '.join(known) or '(none found)'}")
+                where, fix = not_found(r, base, root, "requirements", REQUIREMENTS_REL)
+                raise spec_error(file, f"campaign.requirements[{i}]", f"no such requirements file or name; {where}",
+                                 r, fix)
             paths.append(p)
         return tuple(paths)
 
@@ -375,9 +440,40 @@ class Campaign(SpecDocument):
         """
         pre = f"sweep[{i}]"
         check_sweep_parameters(sw, pre, file, self.vehicle)
+        self._check_pedal_parameters(sw, pre, file)
         self._check_plan_controllers(sw, pre, file)
         self._check_operating_points(sw, pre, file)
         self._check_sample_times(sw, file)
+
+    def _check_pedal_parameters(self, sw: Sweep, pre: str, file: str) -> None:
+        """The T_e-table parameters (``inputs.pedal_step`` / ``pedal_time``) on each scenario of the sweep.
+
+        A plan's T_e is its feedforward, not a driver's pedal: not varied.  A scenario without a T_e table
+        has no pedal step to vary.  At both ends of the range the scenario must stay valid (table times
+        increasing, inside the scenario).
+        """
+        for part, table in (("grid", sw.grid), ("random", sw.random), ("search", sw.search)):
+            for key, spec in table.items():
+                if key not in PEDAL_PARAMETERS:
+                    continue
+                shown = f"{pre}.{part}.{key}"
+                for name in sw.scenarios:
+                    scen = self._scenario_specs[name]
+                    if name in self._plans:
+                        raise spec_error(file, shown, f"varies the T_e of scenario {name}, a plan's feedforward",
+                                         key, "vary the pedal only on driver scenarios (tip-in, tip-out)")
+                    if not isinstance(scen.inputs.T_e, InputTable):
+                        raise spec_error(file, shown, f"needs a T_e table, and scenario {name} has a constant "
+                                         "T_e (no pedal step)", key, "remove it, or give the scenario a T_e table")
+                    for v in range_ends(spec, None, key):
+                        d = apply_inputs(scen.model_dump(mode="json"), {key: v})
+                        try:
+                            Scenario.from_dict(d, source=f"{file}: {shown} = {fmt_value(v)} on {name}")
+                        except SpecError as exc:
+                            raise spec_error(file, shown, f"= {fmt_value(v)} makes scenario {name} invalid "
+                                             f"({str(exc).splitlines()[0]})", v,
+                                             "narrow the range so that every T_e step stays inside the "
+                                             "scenario and its table times increasing") from None
 
     def _check_plan_controllers(self, sw: Sweep, pre: str, file: str) -> None:
         """A plan's controller plays its own plan: it runs on that plan's scenario only."""
@@ -458,11 +554,9 @@ def _scenario_from_file(name: str, key: str, file: str, base: Path, root: Path |
         try:
             p = scenario_path(name)
         except SpecError:
-            known = ", ".join(sorted(q.stem for q in (root / "specs" / "scenarios").glob("*.toml"))) \
-                if root else "(none found)"
-            raise spec_error(file, f"{key}.file", "no such scenario file or scenario name", name,
-                             f"give a path to a scenario .toml or one of the names in specs/scenarios/: "
-                             f"{known}") from None
+            where, fix = not_found(name, base, root, "scenario", Path("specs") / "scenarios")
+            raise spec_error(file, f"{key}.file", f"no such scenario file or scenario name; {where}", name,
+                             fix) from None
     data = read_toml(p)
     return Scenario.from_dict(data, source=p)
 

@@ -1,4 +1,5 @@
-"""The [[sweep]] blocks of a campaign: operating points, parameter grids, Monte Carlo distributions, sensors.
+"""The [[sweep]] blocks of a campaign: operating points, parameter grids, Monte Carlo distributions, sensors,
+and the inputs only the worst-case search varies ([sweep.search]).
 
 A sweep is one block of the campaign's cartesian product: controllers x scenarios x operating points
 (gear, initial speed) x parameter grid x Monte Carlo draws, with sensor noise, quantisation and actuator
@@ -15,6 +16,7 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from drivesynth.spec.common import (
+    Bool,
     Int,
     NonNeg,
     Num,
@@ -34,6 +36,10 @@ from drivesynth.spec.vehicle import Vehicle
 
 __all__ = [
     "INPUT_PARAMETERS",
+    "INTEGER_PARAMETERS",
+    "PEDAL_PARAMETERS",
+    "apply_inputs",
+    "range_ends",
     "Distribution",
     "Factor",
     "GridValues",
@@ -44,12 +50,57 @@ __all__ = [
     "scale_value",
 ]
 
-#: Scenario-level parameters a sweep may vary (constant inputs); every other
-#: parameter name is a dotted key of the vehicle spec.
+#: Case-level parameters a sweep may vary, key -> (what it sets, low, high, meaning); every other
+#: parameter name is a dotted key of the vehicle spec.  ``inputs.slope`` and ``inputs.t_engine`` replace
+#: the scenario's input by a constant; ``inputs.pedal_step`` scales every step of the scenario's T_e table
+#: about its first value (1: as written); ``inputs.pedal_time`` moves every T_e table point strictly inside
+#: the scenario by that many seconds (0: as written; the pedal steps' timing); ``sensors.noise_seed`` picks
+#: the sensor-noise realisation (an integer; default: from the case seed).  See :func:`apply_inputs`.
 INPUT_PARAMETERS = {
     "inputs.slope": ("slope", -30.0, 30.0, "the road slope in percent"),
     "inputs.t_engine": ("t_engine", -40.0, 150.0, "the engine temperature in degC"),
+    "inputs.pedal_step": ("T_e", 0.0, 3.0, "a factor on the size of every step of the T_e table"),
+    "inputs.pedal_time": ("T_e", -10.0, 10.0, "a shift in s of every T_e table point inside the scenario"),
+    "sensors.noise_seed": ("noise_seed", 0.0, float(2**31 - 1), "the sensor-noise seed, an integer"),
 }
+#: The case parameters that change the scenario's T_e table (not allowed on a plan's scenario).
+PEDAL_PARAMETERS = ("inputs.pedal_step", "inputs.pedal_time")
+#: The case parameters that take whole numbers only.
+INTEGER_PARAMETERS = ("sensors.noise_seed",)
+
+
+def apply_inputs(d: dict, params: dict) -> dict:
+    """Apply a case's scenario-level parameters (:data:`INPUT_PARAMETERS`) to a scenario's data (in place).
+
+    Parameters
+    ----------
+    d : dict
+        A scenario spec as data (``Scenario.model_dump(mode="json")``).
+    params : dict
+        The case's parameters; other keys (vehicle keys, ``sensors.*``) are ignored here.
+
+    Returns
+    -------
+    dict
+        ``d``.  ``inputs.pedal_step`` f turns the T_e table's values v_i into v_0 + f (v_i - v_0);
+        ``inputs.pedal_time`` dt moves each table time 0 < t_i < duration to t_i + dt; a constant T_e has
+        no steps and is left as it is.
+    """
+    for k, v in params.items():
+        if k not in INPUT_PARAMETERS or k.startswith("sensors."):
+            continue
+        te = d["inputs"].get("T_e")
+        if k == "inputs.pedal_step":
+            if isinstance(te, dict):
+                v0 = float(te["value"][0])
+                te["value"] = [v0 + float(v) * (float(x) - v0) for x in te["value"]]
+        elif k == "inputs.pedal_time":
+            if isinstance(te, dict):
+                dur = float(d["scenario"]["duration"])
+                te["t"] = [float(t) + float(v) if 0.0 < float(t) < dur else float(t) for t in te["t"]]
+        else:
+            d["inputs"][INPUT_PARAMETERS[k][0]] = float(v)
+    return d
 
 
 class Factor(SpecModel):
@@ -83,7 +134,7 @@ class Distribution(SpecModel):
     choice: Annotated[tuple[Num, ...], Field(min_length=1)] | None = Field(
         default=None, description="the values to choose from with equal probability")
     clip: tuple[Num, Num] | None = Field(default=None, description="[low, high] bounds a normal draw is clipped to")
-    relative: bool = Field(default=False, description="true: the drawn value multiplies the nominal value")
+    relative: Bool = Field(default=False, description="true: the drawn value multiplies the nominal value")
 
     @model_validator(mode="before")
     @classmethod
@@ -183,6 +234,10 @@ class Sweep(SpecModel):
         description='parameter grids: "dotted.key" = [values] or { factor = [...] }, all combinations')
     random: dict[Str, Distribution] = Field(
         default_factory=dict, description='Monte Carlo parameters: "dotted.key" = { uniform = [a, b] } etc.')
+    search: dict[Str, GridValues] = Field(  # type: ignore[valid-type]
+        default_factory=dict,
+        description='inputs only the worst-case search varies, over the range of the values given: '
+                    '"dotted.key" = [low, high] or { factor = [low, high] }; the sampled cases keep them nominal')
     sensors: Sensors = Field(default_factory=Sensors, description="the [sweep.sensors] table")
 
     @model_validator(mode="after")
@@ -200,6 +255,12 @@ class Sweep(SpecModel):
             k = sorted(both)[0]
             raise problem("is both in grid and in random", "vary a parameter either on a grid or at random",
                           got=k, key=("random", k))
+        again = (set(self.grid) | set(self.random)) & set(self.search)
+        if again:
+            k = sorted(again)[0]
+            raise problem("is in search and also in grid or random",
+                          "list a parameter in [sweep.search] only when the sweep does not sample it already "
+                          "(the search covers grid and random ranges by itself)", got=k, key=("search", k))
         for label, names in (("controllers", self.controllers), ("scenarios", self.scenarios)):
             dup = sorted({n for n in names if names.count(n) > 1})
             if dup:
@@ -227,8 +288,8 @@ def _is_relative(spec: Any) -> bool:
     return isinstance(spec, Factor) or (isinstance(spec, Distribution) and spec.relative)
 
 
-def _extremes(spec: Any, nominal: Any, key: str) -> list[Any]:
-    """The values a grid / distribution can take at its ends (absolute)."""
+def range_ends(spec: Any, nominal: Any, key: str) -> list[Any]:
+    """The values a grid / distribution can take at its ends (absolute; ``nominal`` scales a relative one)."""
     if isinstance(spec, Factor):
         vals = [min(spec.factor), max(spec.factor)]
     elif isinstance(spec, Distribution):
@@ -311,22 +372,34 @@ def check_sweep_parameters(sw: Sweep, pre: str, file: str, veh: Vehicle) -> None
         On the first parameter that is unknown or out of range.
     """
     nominal = veh.model_dump(mode="json")
-    for part, table in (("grid", sw.grid), ("random", sw.random)):
+    for part, table in (("grid", sw.grid), ("random", sw.random), ("search", sw.search)):
         for key, spec in table.items():
             shown = f"{pre}.{part}.{_key(key)}"
-            if key.startswith("inputs."):
+            if key.startswith(("inputs.", "sensors.")):
                 if key not in INPUT_PARAMETERS:
-                    raise spec_error(file, shown, "unknown scenario parameter", key,
+                    raise spec_error(file, shown, "unknown case parameter", key,
                                      f"use one of {', '.join(INPUT_PARAMETERS)} or a dotted vehicle key "
                                      "such as semi_axle.alpha_backlash")
                 _, lo, hi, what = INPUT_PARAMETERS[key]
-                for v in _extremes(spec, 1.0 if _is_relative(spec) else None, key):
+                for v in range_ends(spec, 1.0 if _is_relative(spec) else None, key):
                     if isinstance(v, list) or not (lo <= v <= hi):
                         raise spec_error(file, shown, f"gives a value outside {lo:g} to {hi:g} ({what})", v,
                                          f"keep {key} between {lo:g} and {hi:g}")
+                if key in INTEGER_PARAMETERS and isinstance(spec, tuple):
+                    bad = [x for x in spec if float(x) != int(x)]
+                    if bad:
+                        raise spec_error(file, shown, f"must be whole numbers ({what})", bad[0],
+                                         f"give {key} as integers")
+                for v in range_ends(spec, 1.0 if _is_relative(spec) else None, key):
+                    if key in INTEGER_PARAMETERS and float(v) != int(v):
+                        raise spec_error(file, shown, f"must be whole numbers ({what})", v,
+                                         f"give {key} as integers")
                 if _is_relative(spec):
                     raise spec_error(file, shown, "cannot be relative (the scenario's input may be a table)",
                                      key, "give absolute values for scenario parameters")
+                if isinstance(spec, Distribution) and key in INTEGER_PARAMETERS and spec.choice is None:
+                    raise spec_error(file, shown, "takes whole numbers: draw it from a choice", key,
+                                     f"write {{ choice = [0, 1, 2] }} for {key}")
                 continue
             # a dotted vehicle key: must exist and give valid vehicles at the range ends
             apply_dotted(veh.model_dump(mode="json"), {key: 0.0}, Vehicle, file, key_prefix=f"{pre}.{part}.")
@@ -335,5 +408,5 @@ def check_sweep_parameters(sw: Sweep, pre: str, file: str, veh: Vehicle) -> None
                 raise spec_error(file, shown, f"is a list in the vehicle spec ({fmt_value(nom)})", spec,
                                  "vary it relative to the nominal: { factor = [...] } or "
                                  "{ uniform = [0.9, 1.1], relative = true }")
-            for v in _extremes(spec, nom, key):
+            for v in range_ends(spec, nom, key):
                 veh.model_copy_with({key: v}, label=f"{file} ({shown} = {fmt_value(v)})", key_prefix="")

@@ -26,7 +26,9 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import threading
 import zlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,8 +49,9 @@ from drivesynth.spec.campaign import (
     scale_value,
 )
 from drivesynth.spec.scenario import InputTable, Scenario
+from drivesynth.spec.sweep import apply_inputs
 from drivesynth.verify.backlash import BACKLASH_KEYS, backlash_report
-from drivesynth.verify.indices import trace_indices
+from drivesynth.verify.indices import prepare_trace, trace_indices
 from drivesynth.verify.manoeuvre import MANOEUVRE_INDEX_KEYS, manoeuvre_indices
 
 #: Event detection from the scenario's inputs (when a scenario gives no events):
@@ -251,7 +254,7 @@ def modified_scenario(scen: Scenario, gear: int | None, speed: float | None, par
     Scenario
         ``scen`` itself when nothing changes.
     """
-    inputs = {k: v for k, v in params.items() if k in INPUT_PARAMETERS}
+    inputs = {k: v for k, v in params.items() if k in INPUT_PARAMETERS and not k.startswith("sensors.")}
     if gear is None and speed is None and not inputs:
         return scen
     d = scen.model_dump(mode="json")
@@ -260,9 +263,31 @@ def modified_scenario(scen: Scenario, gear: int | None, speed: float | None, par
         d["inputs"]["gear"] = int(gear)
     if speed is not None:
         d["initial"]["speed_kmh"] = float(speed)
-    for k, v in inputs.items():
-        d["inputs"][INPUT_PARAMETERS[k][0]] = float(v)
+    apply_inputs(d, inputs)
     return Scenario.from_dict(d, source=label)
+
+
+def case_events(entry_events, scen: Scenario, params: dict) -> tuple[float, ...]:
+    """The event times (s) of a case: the scenario entry's own, moved with ``inputs.pedal_time``, or those
+    of its (modified) scenario's inputs (:func:`demand_events`).
+
+    Parameters
+    ----------
+    entry_events : tuple of float or None
+        ``[scenarios.NAME].events`` of the campaign.
+    scen : Scenario
+        The case's modified scenario.
+    params : dict
+        The case's parameters.
+
+    Returns
+    -------
+    tuple of float
+    """
+    if entry_events is None:
+        return demand_events(scen)
+    dt = float(params.get("inputs.pedal_time", 0.0))
+    return tuple(float(e) + dt for e in entry_events)
 
 
 #: The most cases a campaign may expand to unless the caller raises it (``drivesynth verify --max-cases``):
@@ -369,7 +394,7 @@ def expand(campaign: Campaign, max_cases: int = MAX_CASES) -> list[Case]:
                         _check_params(veh, params, file, f"sweep[{si}] ({sw.name}) sample {sample}")
                         mscen = modified_scenario(scen, gear, speed, params,
                                                   label=f"{file}: sweep[{si}] ({sw.name}) sample {sample}")
-                        events = tuple(entry.events) if entry.events is not None else demand_events(mscen)
+                        events = case_events(entry.events, mscen, params)
                         for cname in sw.controllers:
                             cases.append(Case(
                                 index=len(cases), case_id=f"{sw.name}.{sample:04d}.{cname}", sweep=sw.name,
@@ -397,7 +422,35 @@ def _check_params(veh, params: dict, file: str, where: str) -> None:
 # --------------------------------------------------------------------------
 
 
-def build_controller(spec: dict, veh, gear: int, dt: float):
+#: Controllers built from design gain files, kept per thread for reuse (:func:`build_controller`).
+_BUILT = threading.local()
+#: The most design controllers a thread keeps (a campaign names a handful).
+BUILT_CONTROLLERS_KEPT = 16
+
+
+def _design_controller(g: dict):
+    """The controller of a design's gain file content ``g``, built once per thread and reused.
+
+    Keyed by the dict's identity (the entry keeps the dict alive, so the identity is not reused while
+    kept); per thread, so that no two threads ever run one controller object.
+    """
+    kept = getattr(_BUILT, "by_id", None)
+    if kept is None:
+        kept = _BUILT.by_id = OrderedDict()
+    hit = kept.get(id(g))
+    if hit is not None and hit[0] is g:
+        kept.move_to_end(id(g))
+        return hit[1]
+    from drivesynth.synth.registry import load_controller
+
+    ctrl = load_controller(g)
+    kept[id(g)] = (g, ctrl)
+    while len(kept) > BUILT_CONTROLLERS_KEPT:
+        kept.popitem(last=False)
+    return ctrl
+
+
+def build_controller(spec: dict, veh, gear: int, dt: float, reuse: bool = False):
     """The simulator controller of a campaign controller spec.
 
     Parameters
@@ -410,6 +463,12 @@ def build_controller(spec: dict, veh, gear: int, dt: float):
         The initial gear.
     dt : float
         The scenario's sample time (s).
+    reuse : bool
+        For a design's gain file: the controller built for this spec before in this thread, if any.  A
+        design's controller depends on its gain file only, and every run starts by resetting it (the
+        simulator calls ``reset()``, which restores the initial state: the MPC's also sets up fresh OSQP
+        solvers), so one object serves every case of a campaign; building the MPC (a condensed QP per
+        gear) costs about a quarter of its simulation.
 
     Returns
     -------
@@ -433,6 +492,8 @@ def build_controller(spec: dict, veh, gear: int, dt: float):
         g = spec["gains"]
         if "format" in g:        # a design's gain file: the synthesis builds its controller
             try:
+                if reuse:
+                    return _design_controller(g)
                 from drivesynth.synth.registry import load_controller
                 return load_controller(g)
             except ImportError as exc:
@@ -472,8 +533,29 @@ def _nanmin(vals):
     return min(v) if v else math.nan
 
 
+@dataclass
+class CasePlant:
+    """What one case simulates: its scenario, vehicle (and parameter vector), controller and sensors."""
+
+    scenario: Any                 # Scenario: gear, speed and input parameters applied
+    vehicle: Any                  # Vehicle: the drawn parameters applied
+    controller: Any               # the simulator controller, None for the open loop
+    P: np.ndarray                 # build_params(vehicle)
+    noise: np.ndarray | None      # (n_samples, 2) sensor noise (rad/s), None when noise-free
+    sensors: dict
+
+    def simulate(self):
+        """The case's run on H_M (:func:`drivesynth.sim.simulate.simulate`): a SimulationResult."""
+        s = self.sensors
+        return simulate(self.vehicle, self.scenario, controller=self.controller, y_noise=self.noise,
+                        y_quant=(s.get("quant_omega_e", 0.0), s.get("quant_omega_vehicle", 0.0)),
+                        delay=int(s.get("delay", 0)), P=self.P)
+
+
 def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     """Simulate one case on H_M and compute its row (deterministic in ``case`` and ``ctx``).
+
+    :func:`case_plant`, its :meth:`CasePlant.simulate` and :func:`case_row`.
 
     Parameters
     ----------
@@ -493,25 +575,48 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
         manoeuvre columns and the per-event ``e<k>.<key>`` columns (units: see
         :mod:`drivesynth.verify.catalogue`).
     """
-    # imported here: the compiled simulator (numba) and scipy load with the first case run, not with the
-    # expansion of a campaign (the report and --case start without them)
-    scen, veh, ctrl = _case_plant(case, ctx)
-    sens = case.sensors
-    noise = _sensor_noise(case, scen.n_samples)
-    P = build_params(veh)
-    res = simulate(veh, scen, controller=ctrl, y_noise=noise,
-                   y_quant=(sens.get("quant_omega_e", 0.0), sens.get("quant_omega_vehicle", 0.0)),
-                   delay=int(sens.get("delay", 0)), P=P)
-    ti = trace_indices(res.t, res["a_vehicle"], events=list(case.events))
-    bl = backlash_report(res, P, scen)
+    plant = case_plant(case, ctx)
+    return case_row(case, ctx, plant, plant.simulate(), keep)
+
+
+def case_row(case: Case, ctx: Context, plant: CasePlant, res, keep: bool = False) -> CaseRun:
+    """The row of a simulated case: the backlash analysis, every index and the case's columns.
+
+    The driver's sampled inputs and the trace's filtered signals
+    (:func:`~drivesynth.verify.indices.prepare_trace`) are computed once here and shared by the indices,
+    the backlash analysis, the saturation and the manoeuvre indices.
+
+    Parameters
+    ----------
+    case : Case
+    ctx : Context
+    plant : CasePlant
+        :func:`case_plant` of the case.
+    res : SimulationResult
+        ``plant.simulate()``.
+    keep : bool
+        As :func:`run_case` takes it.
+
+    Returns
+    -------
+    CaseRun
+        As :func:`run_case` gives it.
+    """
+    scen, veh = plant.scenario, plant.vehicle
+    u_in = scen.sample_inputs()
+    a = res["a_vehicle"]
+    tr = prepare_trace(res.t, a)
+    ti = trace_indices(res.t, a, events=list(case.events), prepared=tr)
+    bl = backlash_report(res, plant.P, scen, inputs=u_in)
     row = case_meta(case, ctx)
-    row.update(_simulation_checks(res, _saturation(ctrl, res, scen, sens, noise)))
+    row.update(_simulation_checks(res, _saturation(plant.controller, res, scen, case.sensors, plant.noise, u_in)))
     for k in TRACE_KEYS:
         row[k] = float(ti[k])
     evs = ti["events"]
     row.update(_event_worst(evs))
     row.update(bl.figures())
-    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario), idle=veh.engine.idle_speed))
+    row.update(manoeuvre_indices(res, scen, ctx.plan_starts.get(case.scenario), idle=veh.engine.idle_speed,
+                                 inputs=u_in, prepared=tr))
     for i, e in enumerate(evs, start=1):
         for k in PER_EVENT_KEYS:
             row[f"e{i}.{k}"] = float(e[k])
@@ -520,9 +625,19 @@ def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
     return CaseRun(row)
 
 
-def _case_plant(case: Case, ctx: Context):
-    """The case's scenario (gear, speed and input parameters applied), vehicle (drawn parameters applied)
-    and simulator controller (None for open loop)."""
+def case_plant(case: Case, ctx: Context) -> CasePlant:
+    """The case's scenario (gear, speed and input parameters applied), vehicle (drawn parameters applied),
+    simulator controller (None for open loop) and sensor noise.
+
+    Parameters
+    ----------
+    case : Case
+    ctx : Context
+
+    Returns
+    -------
+    CasePlant
+    """
     base = ctx.scenarios[case.scenario]
     scen = modified_scenario(base, case.gear, case.speed_kmh, case.params,
                              label=f"{ctx.campaign_source}: case {case.case_id}")
@@ -530,8 +645,8 @@ def _case_plant(case: Case, ctx: Context):
     vp = {k: v for k, v in case.params.items() if k not in INPUT_PARAMETERS}
     if vp:
         veh = veh.model_copy_with(vp, label=f"{ctx.campaign_source}: case {case.case_id}", key_prefix="")
-    ctrl = build_controller(ctx.controllers[case.controller], veh, scen.initial.gear, scen.dt)
-    return scen, veh, ctrl
+    ctrl = build_controller(ctx.controllers[case.controller], veh, scen.initial.gear, scen.dt, reuse=True)
+    return CasePlant(scen, veh, ctrl, build_params(veh), _sensor_noise(case, scen.n_samples), case.sensors)
 
 
 def _sensor_noise(case: Case, n: int) -> np.ndarray | None:
@@ -539,15 +654,16 @@ def _sensor_noise(case: Case, n: int) -> np.ndarray | None:
     from the case seed's noise stream; None when the sensors are noise-free."""
     sens = case.sensors
     if sens.get("noise_omega_e", 0.0) > 0 or sens.get("noise_omega_vehicle", 0.0) > 0:
-        _, nrng = streams(case.seed)
+        ns = case.params.get("sensors.noise_seed")
+        _, nrng = streams(case.seed if ns is None else int(ns))
         z = nrng.standard_normal((n, 2))
         return z * np.array([sens["noise_omega_e"], sens["noise_omega_vehicle"]])
     return None
 
 
-def _saturation(ctrl, res, scen, sens: dict, noise) -> float:
+def _saturation(ctrl, res, scen, sens: dict, noise, inputs: dict | None = None) -> float:
     """The fraction of controller samples pinned at a torque limit while the driver's demand is at least
-    SAT_MARGIN inside the limits (0 in open loop)."""
+    SAT_MARGIN inside the limits (0 in open loop); ``inputs``: ``scen.sample_inputs()`` if at hand."""
     if ctrl is None or res.u_command is None or not res.u_command.size:
         return 0.0
     uc = res.u_command
@@ -563,7 +679,8 @@ def _saturation(ctrl, res, scen, sens: dict, noise) -> float:
         hi = ctrl.upper_limit(we)
     # pinned at a limit that the driver's own demand does not touch (a closed throttle demanded
     # by the driver, T_e = u_min, is the driver's choice, not the law running out of authority)
-    dem = np.asarray(scen.sample_inputs(uc.size)["T_e"], float)
+    same = inputs is not None and inputs["T_e"].size == uc.size
+    dem = np.asarray((inputs if same else scen.sample_inputs(uc.size))["T_e"], float)
     inside = (dem > lo + SAT_MARGIN) & (dem < hi - SAT_MARGIN)
     pinned = (uc <= lo + 1e-9) | (uc >= hi - 1e-6)
     return float(np.mean(pinned & inside))
@@ -740,6 +857,7 @@ def replay_case(campaign: Campaign | str, ident: str | int, keep: bool = True) -
 
 __all__ = [
     "Case",
+    "CasePlant",
     "CaseRun",
     "Context",
     "EVENT_AGG_KEYS",
@@ -752,6 +870,9 @@ __all__ = [
     "build_controller",
     "case_from_row",
     "case_meta",
+    "case_plant",
+    "case_row",
+    "case_events",
     "demand_events",
     "expand",
     "find_case",

@@ -44,21 +44,22 @@ import numpy as np
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.io import atomic_write_text
-from drivesynth.spec.campaign import Campaign
+from drivesynth.spec.campaign import SEARCH_METHODS, Campaign
 from drivesynth.spec.common import repo_root
 from drivesynth.spec.requirements import Requirement
 from drivesynth.verify.cases import Context
 from drivesynth.verify.falsify_files import counterexample_name, counterexample_toml, write_counterexample
 from drivesynth.verify.falsify_space import Target, find_targets, target_seed
-from drivesynth.verify.run import as_campaign, load_campaign_requirements, to_json
-from drivesynth.verify.sweep import Progress, run_cases
+from drivesynth.verify.inputs import as_campaign, load_campaign_requirements, to_json
+from drivesynth.verify.sweep import CaseRunner, Progress
 
 __all__ = ["DEFAULT_BUDGET", "METHODS", "NAN_FAIL", "NAN_PASS", "BudgetSpent", "Evaluator", "Falsification",
-           "TargetResult", "Worst", "de_settings", "default_falsify_out", "falsification_summary", "falsify",
-           "governing", "normalised_margin", "objective", "search_target"]
+           "TargetResult", "Worst", "counterexample_texts", "counterexamples", "de_settings", "default_falsify_out",
+           "falsification_summary", "falsify", "governing", "normalised_margin", "objective", "search_target",
+           "search_targets"]
 
 #: The search methods.
-METHODS = ("random", "de", "cma")
+METHODS = SEARCH_METHODS
 #: Runs per target when no budget is given.
 DEFAULT_BUDGET = 100
 #: The normalised margin of a failing NaN: below any real margin.
@@ -69,6 +70,8 @@ NAN_PASS = 1.0e3
 RANDOM_BATCH = 16
 #: Initial step of CMA-ES, as a fraction of each range.
 CMA_SIGMA0 = 0.3
+#: Initial step of CMA-ES started from a known bad point (the sampling's worst case): a local search first.
+CMA_SIGMA0_WARM = 0.15
 #: DE and CMA-ES search [-BOUND_PAD, 1 + BOUND_PAD] per range, clipped onto [0, 1] before a run: the faces
 #: and corners of the box, where the worst case of a monotone index lies, get a share of the points (every
 #: run stays inside the box).
@@ -188,10 +191,8 @@ class BudgetSpent(Exception):
 class Evaluator:
     """Runs batches of points of a target's unit cube and keeps the worst per requirement."""
 
-    def __init__(self, target: Target, ctx: Context, budget: int, workers: int | None = None,
-                 scheduler: str | None = None, client=None, on_run: Callable[[int], None] | None = None):
-        self.target, self.ctx, self.budget = target, ctx, int(budget)
-        self.workers, self.scheduler, self.client, self.on_run = workers, scheduler, client, on_run
+    def __init__(self, target: Target, runner: CaseRunner, budget: int, on_run: Callable[[int], None] | None = None):
+        self.target, self.runner, self.budget, self.on_run = target, runner, int(budget), on_run
         self.result = TargetResult(target, worst={r.id: Worst() for r in target.requirements})
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
@@ -201,8 +202,7 @@ class Evaluator:
         take = min(len(U), self.budget - res.runs)
         coords = [self.target.coordinates(u) for u in U[:take]]
         cases = [self.target.case(c, index=res.runs + i) for i, c in enumerate(coords)]
-        rows = run_cases(cases, self.ctx, workers=self.workers, scheduler=self.scheduler, client=self.client,
-                         progress=False) if cases else []
+        rows = self.runner.run(cases) if cases else []
         out = np.full(len(U), NAN_PASS)
         for i, (c, row) in enumerate(zip(coords, rows)):
             out[i] = self._record(c, row)
@@ -236,8 +236,9 @@ class Evaluator:
 # --------------------------------------------------------------------------
 
 
-def _search_random(ev: Evaluator, n: int, seed: int) -> None:
-    """Uniform sampling of the unit cube, :data:`RANDOM_BATCH` points per batch."""
+def _search_random(ev: Evaluator, n: int, seed: int, x0: np.ndarray | None = None) -> None:
+    """Uniform sampling of the unit cube, :data:`RANDOM_BATCH` points per batch (``x0`` is not used: the
+    baseline knows nothing)."""
     rng = np.random.default_rng(seed)
     U = rng.random((ev.budget, n))
     for i in range(0, ev.budget, RANDOM_BATCH):
@@ -265,9 +266,10 @@ def de_settings(budget: int, n: int) -> tuple[int, int]:
     return popsize, max(1, math.ceil(budget / pop) - 1)
 
 
-def _search_de(ev: Evaluator, n: int, seed: int) -> None:
+def _search_de(ev: Evaluator, n: int, seed: int, x0: np.ndarray | None = None) -> None:
     """scipy's differential evolution on the padded unit cube (:data:`BOUND_PAD`), one generation per batch,
-    restarted until the budget is spent."""
+    restarted until the budget is spent; ``x0`` (first start only) replaces a member of the initial
+    population."""
     from scipy.optimize import differential_evolution  # noqa: PLC0415 - scipy.optimize loads with the search only
 
     ss = np.random.SeedSequence(seed)
@@ -276,18 +278,25 @@ def _search_de(ev: Evaluator, n: int, seed: int) -> None:
         before = ev.result.runs
         differential_evolution(lambda X: ev(X.T), [(-BOUND_PAD, 1.0 + BOUND_PAD)] * n, popsize=popsize, maxiter=maxiter,
                                polish=False, tol=0.0, rng=np.random.default_rng(ss.spawn(1)[0]),
-                               vectorized=True, updating="deferred", init="latinhypercube")
+                               vectorized=True, updating="deferred", init="latinhypercube",
+                               x0=x0 if before == 0 else None)
         if ev.result.runs == before:          # nothing evaluated: cannot happen with a budget left
             return
 
 
-def _search_cma(ev: Evaluator, n: int, seed: int) -> None:
+def _search_cma(ev: Evaluator, n: int, seed: int, x0: np.ndarray | None = None) -> None:
     """CMA-ES on the padded unit cube (:data:`BOUND_PAD`), one population per batch, restarted until the budget
     is spent.
 
-    The first start is the centre of the box, restarts a random point; the ``cma`` package seeds numpy's
-    global generator from its ``seed`` option, which is derived from the search seed.
+    A one-dimensional box is searched by :func:`_search_de` instead (the ``cma`` package's bound handling
+    needs two dimensions or more).  The first start is ``x0`` (the sampling's worst case of the target, when
+    given: with
+    :data:`CMA_SIGMA0_WARM`) or the centre of the box, restarts a random point; the ``cma`` package seeds
+    numpy's global generator from its ``seed`` option, which is derived from the search seed.
     """
+    if n < 2:                   # the cma package's bound handling needs two dimensions or more
+        _search_de(ev, n, seed, x0)
+        return
     try:
         import cma  # noqa: PLC0415 - an optional dependency, loaded by the cma method only
     except ImportError:
@@ -296,10 +305,11 @@ def _search_cma(ev: Evaluator, n: int, seed: int) -> None:
     ss = np.random.SeedSequence(seed)
     while True:
         rng = np.random.default_rng(ss.spawn(1)[0])
-        x0 = rng.random(n) if ev.result.runs else np.full(n, 0.5)
+        warm = x0 is not None and not ev.result.runs
+        start = rng.random(n) if ev.result.runs else (np.asarray(x0, float) if warm else np.full(n, 0.5))
         opts = {"bounds": [-BOUND_PAD, 1.0 + BOUND_PAD], "seed": int(rng.integers(1, 2**31)), "verbose": -9,
                 "maxfevals": ev.budget - ev.result.runs}
-        es = cma.CMAEvolutionStrategy(x0, CMA_SIGMA0, opts)
+        es = cma.CMAEvolutionStrategy(start, CMA_SIGMA0_WARM if warm else CMA_SIGMA0, opts)
         while not es.stop():
             X = np.asarray(es.ask())
             es.tell(list(X), list(ev(X)))
@@ -310,7 +320,8 @@ _METHODS = {"random": _search_random, "de": _search_de, "cma": _search_cma}
 
 def search_target(target: Target, ctx: Context, budget: int, method: str = "de", seed: int = 0,
                   workers: int | None = None, scheduler: str | None = None, client=None,
-                  on_run: Callable[[int], None] | None = None) -> TargetResult:
+                  on_run: Callable[[int], None] | None = None, runner: CaseRunner | None = None,
+                  x0: np.ndarray | None = None) -> TargetResult:
     """Search one target's box for its worst case.
 
     Parameters
@@ -324,24 +335,32 @@ def search_target(target: Target, ctx: Context, budget: int, method: str = "de",
     seed : int
         The search seed (the optimiser's seed is :func:`~drivesynth.verify.falsify_space.target_seed`).
     workers, scheduler, client
-        Where each batch runs (:func:`drivesynth.verify.sweep.run_cases`): ``workers=1`` serially, None all
+        Where each batch runs (:class:`drivesynth.verify.sweep.CaseRunner`): ``workers=1`` serially, None all
         cores.
     on_run : callable, optional
         Called with the number of runs of each batch (a progress bar).
+    runner : CaseRunner, optional
+        An open runner of ``ctx`` to use instead (``workers``, ``scheduler`` and ``client`` are then ignored).
+    x0 : numpy.ndarray, optional
+        A start in the unit cube of the free dimensions (e.g. the sampling's worst case): CMA-ES starts
+        there, DE puts it in its first population, random sampling ignores it.
 
     Returns
     -------
     TargetResult
         Exactly ``budget`` runs (one when the box is a single point).
     """
-    ev = Evaluator(target, ctx, budget, workers, scheduler, client, on_run)
+    if runner is None:
+        with CaseRunner(ctx, workers, scheduler, client) as own:
+            return search_target(target, ctx, budget, method, seed, on_run=on_run, runner=own, x0=x0)
+    ev = Evaluator(target, runner, budget, on_run)
     n = len(target.free)
     try:
         if n == 0:
             ev.budget = 1
             ev(np.zeros((1, 0)))
         else:
-            _METHODS[method](ev, n, target_seed(seed, target.id))
+            _METHODS[method](ev, n, target_seed(seed, target.id), x0)
     except BudgetSpent:
         pass
     return ev.result
@@ -451,33 +470,120 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     ctx = Context.of(camp)
     targets = find_targets(camp, ctx, reqs, seed, controllers, requirements)
     out_dir = _prepare(out if out is not None else default_falsify_out(camp)) if write else None
-    results: list[TargetResult] = []
-    files: list[Path] = []
-    for t in targets:
-        bar = Progress(budget, progress, label=f"runs of {t.id}")
-        try:
-            r = search_target(t, ctx, budget, method, seed, workers, scheduler, client, bar.update)
-        finally:
-            bar.close()
-        for rid in r.violated:
-            w = r.worst[rid]
-            req = next(q for q in t.requirements if q.id == rid)
-            note = (f"{req.index} = {w.value!r} against {req.sense} {req.threshold:g}, normalised margin "
-                    f"{w.margin:.6g}, run {w.run} of {method} seed {seed}")
-            text = counterexample_toml(camp, t, w.coords, seed, rid, note)
-            if out_dir is not None:
-                w.counterexample = write_counterexample(out_dir / f"{counterexample_name(camp.name, t, rid)}.toml",
-                                                        text)
-                files.append(w.counterexample)
-        results.append(r)
-        if on_target is not None:
-            on_target(r)
+    with CaseRunner(ctx, workers, scheduler, client) as runner:
+        results = search_targets(targets, ctx, budget, method, seed, runner, on_target, progress)
+    files = counterexamples(camp, results, method, seed, out_dir)
     summary = falsification_summary(camp, method, seed, budget, results)
     f = Falsification(camp, method, seed, budget, results, summary, out_dir, files)
     if out_dir is not None:
         js = atomic_write_text(out_dir / "falsification.json", to_json(summary))
         f.files.append(js)
     return f
+
+
+def search_targets(targets: list[Target], ctx: Context, budget: int, method: str, seed: int, runner: CaseRunner,
+                   on_target: Callable[[TargetResult], None] | None = None,
+                   progress: bool | None = False, starts: dict[str, np.ndarray] | None = None) -> list[TargetResult]:
+    """Search every target in turn on one runner.
+
+    Parameters
+    ----------
+    targets : list of Target
+    ctx : Context
+    budget : int
+        Runs per target.
+    method : str
+    seed : int
+    runner : CaseRunner
+        An open runner of ``ctx``.
+    on_target : callable, optional
+        Called with each target's result as it finishes.
+    progress : bool, optional
+        A progress bar per target on stderr (None: only on a terminal).
+    starts : dict, optional
+        Target id -> a start point (``x0`` of :func:`search_target`).
+
+    Returns
+    -------
+    list of TargetResult
+    """
+    results: list[TargetResult] = []
+    for t in targets:
+        bar = Progress(budget, progress, label=f"runs of {t.id}")
+        try:
+            r = search_target(t, ctx, budget, method, seed, on_run=bar.update, runner=runner,
+                              x0=(starts or {}).get(t.id))
+        finally:
+            bar.close()
+        results.append(r)
+        if on_target is not None:
+            on_target(r)
+    return results
+
+
+def counterexample_texts(camp: Campaign, results: list[TargetResult], method: str,
+                         seed: int) -> dict[str, str]:
+    """The counterexample campaign of every violated requirement of every target.
+
+    Parameters
+    ----------
+    camp : Campaign
+        The campaign searched.
+    results : list of TargetResult
+    method : str
+    seed : int
+
+    Returns
+    -------
+    dict
+        File name (``<name>.toml``, :func:`~drivesynth.verify.falsify_files.counterexample_name`) -> text.
+    """
+    texts: dict[str, str] = {}
+    for r in results:
+        for rid in r.violated:
+            w = r.worst[rid]
+            req = next(q for q in r.target.requirements if q.id == rid)
+            note = (f"{req.index} = {w.value!r} against {req.sense} {req.threshold:g}, normalised margin "
+                    f"{w.margin:.6g}, run {w.run} of {method} seed {seed}")
+            texts[f"{counterexample_name(camp.name, r.target, rid)}.toml"] = counterexample_toml(
+                camp, r.target, w.coords, seed, rid, note)
+    return texts
+
+
+def counterexamples(camp: Campaign, results: list[TargetResult], method: str, seed: int,
+                    out_dir: Path | None, shown_as: Path | None = None) -> list[Path]:
+    """Write a counterexample campaign for every violated requirement of every target into ``out_dir``.
+
+    Each :class:`Worst` that violates gets its file's path in ``counterexample`` (under ``shown_as``
+    instead of ``out_dir`` when given: a folder the files are moved to, or a relative one); with
+    ``out_dir`` None the texts are made (and so checked) but nothing is written.
+
+    Parameters
+    ----------
+    camp : Campaign
+        The campaign searched.
+    results : list of TargetResult
+    method : str
+    seed : int
+    out_dir : Path or None
+    shown_as : Path, optional
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    texts = counterexample_texts(camp, results, method, seed)
+    files: list[Path] = []
+    if out_dir is None:
+        return files
+    shown = out_dir if shown_as is None else Path(shown_as)
+    for r in results:
+        for rid in r.violated:
+            name = f"{counterexample_name(camp.name, r.target, rid)}.toml"
+            files.append(write_counterexample(out_dir / name, texts[name]))
+            r.worst[rid].counterexample = shown / name
+    return files
 
 
 def _target_json(r: TargetResult) -> dict:

@@ -1,7 +1,9 @@
 """Counterexample campaigns: a violation found by the search, as a campaign of one case.
 
 A counterexample file is a small campaign TOML beside ``falsification.json``.  It refers to the same
-vehicle, requirement files, controller and scenario as the source campaign (absolute paths), and has one
+vehicle, requirement files, controller and scenario as the source campaign (paths relative to the
+repository root for files inside it, which a campaign resolves wherever it lies, so that a counterexample
+kept in the repository replays on any machine; absolute paths otherwise), and has one
 ``[[sweep]]`` with the source sweep's name, the one controller and scenario, the operating point and
 every searched parameter as a grid of one value: absolute for a number (written with ``repr``, exact),
 ``{ factor = [f] }`` for a list-valued vehicle entry (a campaign varies lists only relatively; the
@@ -20,6 +22,7 @@ from typing import Any
 
 from drivesynth.base.io import atomic_write_text
 from drivesynth.spec.campaign import Campaign, Damper, GainFile
+from drivesynth.spec.common import repo_root
 from drivesynth.verify.falsify_space import SPEED_KEY, Target
 
 __all__ = ["counterexample_name", "counterexample_toml", "write_counterexample"]
@@ -74,11 +77,23 @@ def counterexample_name(campaign: str, target: Target, requirement_id: str) -> s
     return _NOT_PLAIN.sub("_", raw)
 
 
+def _path(p) -> str:
+    """A file as a counterexample names it: relative to the repository root when inside it, else absolute."""
+    a = Path(p).resolve()
+    root = repo_root()
+    if root is not None:
+        try:
+            return a.relative_to(root.resolve()).as_posix()
+        except ValueError:
+            pass
+    return str(a)
+
+
 def _controller_entry(camp: Campaign, name: str) -> Any:
     """The controller as the counterexample states it (a gain file by its absolute path)."""
     c = camp.controllers[name]
     if isinstance(c, GainFile):
-        return str(Path(camp.gains[name]["_path"]).resolve())
+        return _path(camp.gains[name]["_path"])
     if isinstance(c, Damper):
         return {"kind": "damper", "gain": c.gain, "u_min": c.u_min, "u_max": c.u_max}
     return "open_loop"
@@ -89,9 +104,9 @@ def _scenario_entry(camp: Campaign, name: str) -> dict:
     entry = camp.scenarios[name]
     d: dict[str, Any] = {}
     if entry.file is not None:
-        d["file"] = str(Path(camp.scenario_specs[name].source).resolve())
+        d["file"] = _path(camp.scenario_specs[name].source)
     elif entry.plan is not None:
-        d["plan"] = camp.plans[name]["path"]
+        d["plan"] = _path(camp.plans[name]["path"])
     else:
         d["spec"] = entry.spec
     d["class"] = entry.scenario_class
@@ -126,7 +141,7 @@ def counterexample_toml(camp: Campaign, target: Target, coords: dict[str, float]
     name = counterexample_name(camp.name, target, requirement_id)
     vals = target.values(coords)
     speed = vals.pop(SPEED_KEY, None)
-    lines = [f"# Counterexample of {requirement_id} found by drivesynth falsify in {Path(camp.source).resolve()}",
+    lines = [f"# Counterexample of {requirement_id} found by drivesynth falsify in {_path(camp.source)}",
              f"# target {target.id}" + (f": {note}" if note else ""),
              f"# Run: drivesynth verify FILE    replay: drivesynth verify FILE --case {target.sweep}.0000."
              f"{target.controller}", "",
@@ -134,8 +149,8 @@ def counterexample_toml(camp: Campaign, target: Target, coords: dict[str, float]
              f"name = {_val(name)}",
              f"description = {_val(f'counterexample of {requirement_id}: {target.id} of campaign {camp.name}')}",
              f"seed = {int(seed)}",
-             f"vehicle = {_val(str(Path(camp.vehicle.source).resolve()))}",
-             f"requirements = {_val([str(Path(p).resolve()) for p in camp.requirement_paths])}", "",
+             f"vehicle = {_val(_path(camp.vehicle.source))}",
+             f"requirements = {_val([_path(p) for p in camp.requirement_paths])}", "",
              "[controllers]",
              f"{_key(target.controller)} = {_val(_controller_entry(camp, target.controller))}", "",
              f"[scenarios.{_key(target.scenario)}]"]

@@ -21,6 +21,7 @@ sensor-noise realisation, and a one-point campaign with that seed and sweep name
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,7 +32,8 @@ from drivesynth.base.errors import InputError, SpecError
 from drivesynth.spec.campaign import INPUT_PARAMETERS, Campaign, Distribution, Factor, nominal_value, scale_value
 from drivesynth.spec.common import fmt_value
 from drivesynth.spec.requirements import Requirement, Requirements
-from drivesynth.verify.cases import Case, Context, demand_events, modified_scenario, sample_seed
+from drivesynth.spec.sweep import INTEGER_PARAMETERS
+from drivesynth.verify.cases import Case, Context, case_events, modified_scenario, sample_seed
 
 __all__ = ["SPEED_KEY", "Dimension", "Target", "find_targets", "target_seed"]
 
@@ -56,7 +58,8 @@ class Dimension:
     relative: bool = False
     nominal: Any = None
     choices: tuple[float, ...] | None = None
-    source: str = "grid"          # "grid", "random" or "points"
+    source: str = "grid"          # "grid", "random", "search" or "points"
+    integer: bool = False         # whole numbers only (a point is rounded)
 
     @property
     def fixed(self) -> bool:
@@ -83,6 +86,8 @@ class Dimension:
         if self.choices is not None:
             c = np.asarray(self.choices, float)
             x = float(c[int(np.argmin(np.abs(c - x)))])
+        if self.integer:
+            x = float(min(max(round(x), math.ceil(self.low)), math.floor(self.high)))
         return x
 
     def value(self, coordinate: float) -> Any:
@@ -100,10 +105,43 @@ class Dimension:
         """
         return scale_value(self.nominal, coordinate) if self.relative else float(coordinate)
 
+    def unit(self, value: Any) -> float | None:
+        """The point of the unit interval whose :meth:`value` is ``value`` (clipped to [0, 1]).
+
+        Parameters
+        ----------
+        value : float or list
+            An absolute value as a case carries it (a list entrywise ``nominal * factor`` when relative).
+
+        Returns
+        -------
+        float or None
+            None when the value cannot be read (missing, not a number, a zero nominal).
+        """
+        try:
+            if self.relative:
+                v = np.asarray(value, float).ravel()
+                nom = np.asarray(self.nominal, float).ravel()
+                i = int(np.argmax(np.abs(nom)))
+                if nom[i] == 0:
+                    return None
+                x = float(v[i] / nom[i])
+            else:
+                x = float(value)
+        except (TypeError, ValueError, IndexError):
+            return None
+        if not np.isfinite(x):
+            return None
+        if self.fixed:
+            return 0.0
+        return float(min(max((x - self.low) / (self.high - self.low), 0.0), 1.0))
+
     def as_json(self) -> dict:
         """The dimension as plain data (for falsification.json)."""
         d: dict[str, Any] = {"key": self.key, "from": self.source, "low": self.low, "high": self.high,
                              "relative": self.relative, "fixed": self.fixed}
+        if self.integer:
+            d["integer"] = True
         if self.choices is not None:
             d["choices"] = list(self.choices)
         return d
@@ -153,6 +191,48 @@ class Target:
         it = iter(np.asarray(u, float).ravel().tolist())
         return {d.key: d.coordinate(0.0 if d.fixed else next(it)) for d in self.dims}
 
+    def owns(self, row: dict) -> bool:
+        """True when a sampled case's row belongs to this target (its sweep, controller, scenario and gear)."""
+        g = row.get("gear")
+        gear = None if g is None or g == "" or (isinstance(g, float) and np.isnan(g)) else int(g)
+        return (str(row.get("sweep")) == self.sweep and str(row.get("controller")) == self.controller
+                and str(row.get("scenario")) == self.scenario and (self.gear is None or gear == self.gear))
+
+    def unit_point(self, row: dict) -> np.ndarray | None:
+        """The point of the unit cube of :attr:`free` of a sampled case's row (None when a value is unreadable).
+
+        Parameters
+        ----------
+        row : dict
+            A row of :func:`~drivesynth.verify.cases.run_case` (``speed_kmh`` and ``param.<key>`` entries).
+
+        Returns
+        -------
+        numpy.ndarray or None
+        """
+        u = []
+        for d in self.free:
+            v = row.get(SPEED_KEY) if d.key == SPEED_KEY else row.get(f"param.{d.key}")
+            if (v is None or v == "") and d.source == "search":
+                v = self.nominal_input(d)      # a search-only input: the sampled case ran at its nominal
+            x = d.unit(v) if v is not None else None
+            if x is None:
+                return None
+            u.append(x)
+        return np.asarray(u, float)
+
+    def nominal_input(self, d: Dimension) -> Any:
+        """The value a sampled case has for a search-only dimension (None when it has no single value)."""
+        if d.key == "inputs.pedal_step":
+            return 1.0
+        if d.key == "inputs.pedal_time":
+            return 0.0
+        if d.key in INPUT_PARAMETERS:
+            name = INPUT_PARAMETERS[d.key][0]
+            v = getattr(self.base_scenario.inputs, name, None) if self.base_scenario is not None else None
+            return v if isinstance(v, (int, float)) else None
+        return d.nominal
+
     def values(self, coords: dict[str, float]) -> dict[str, Any]:
         """The absolute values (the speed in km/h, parameters as the case carries them) of coordinates."""
         return {d.key: d.value(coords[d.key]) for d in self.dims}
@@ -176,7 +256,7 @@ class Target:
         speed = vals.pop(SPEED_KEY, None)
         speed = None if speed is None else float(speed)
         mscen = modified_scenario(self.base_scenario, self.gear, speed, vals, label=f"falsify {self.id}")
-        events = self.events if self.events is not None else demand_events(mscen)
+        events = case_events(self.events, mscen, vals)
         return Case(index=int(index), case_id=f"{self.sweep}.0000.{self.controller}", sweep=self.sweep, sample=0,
                     controller=self.controller, scenario=self.scenario, scenario_class=self.scenario_class,
                     gear=self.gear, speed_kmh=speed, params=vals, seed=self.seed, sensors=dict(self.sensors),
@@ -231,11 +311,13 @@ def _distribution_dim(key: str, dist: Distribution, nom: Any) -> Dimension:
                      choices=choices, source="random")
 
 
-def _grid_dim(key: str, g: Any, nom: Any) -> Dimension:
-    """The dimension of a grid key over the range of its values (or factors)."""
+def _grid_dim(key: str, g: Any, nom: Any, source: str = "grid") -> Dimension:
+    """The dimension of a grid (or search) key over the range of its values (or factors)."""
     if isinstance(g, Factor):
-        return Dimension(key, float(min(g.factor)), float(max(g.factor)), relative=True, nominal=nom)
-    return Dimension(key, float(min(g)), float(max(g)))
+        return Dimension(key, float(min(g.factor)), float(max(g.factor)), relative=True, nominal=nom,
+                         source=source)
+    return Dimension(key, float(min(g)), float(max(g)), nominal=nom, source=source,
+                     integer=key in INTEGER_PARAMETERS)
 
 
 def _check_dim(camp: Campaign, d: Dimension, where: str) -> None:
@@ -303,6 +385,7 @@ def find_targets(camp: Campaign, ctx: Context, req_sets: list[Requirements], see
         where = f"sweep[{si}] ({sw.name})"
         dims = [_grid_dim(k, g, _nominal(camp, k)) for k, g in sw.grid.items()]
         dims += [_distribution_dim(k, d, _nominal(camp, k)) for k, d in sw.random.items()]
+        dims += [_grid_dim(k, g, _nominal(camp, k), source="search") for k, g in sw.search.items()]
         for d in dims:
             _check_dim(camp, d, where)
         points = sw.operating_points()

@@ -37,9 +37,9 @@ from drivesynth.base.errors import InputError
 from drivesynth.base.interrupt import Interrupted
 from drivesynth.base.io import atomic_write_text, staged_folder
 from drivesynth.base.parallel import default_workers
-from drivesynth.spec.campaign import Campaign, campaign_path, load_campaign
+from drivesynth.spec.campaign import Campaign
 from drivesynth.spec.common import repo_root
-from drivesynth.spec.requirements import Requirements, load_requirements
+from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.backlash import BACKLASH_KEYS
 from drivesynth.verify.cases import (
     EVENT_AGG_KEYS,
@@ -55,9 +55,22 @@ from drivesynth.verify.cases import (
     expand,
 )
 from drivesynth.verify.confidence import CONFIDENCE, thin_operating_points
+from drivesynth.verify.falsify import falsification_summary
+from drivesynth.verify.inputs import as_campaign, load_campaign_requirements, to_json
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS
-from drivesynth.verify.sweep import run_cases
-from drivesynth.verify.verdicts import check_requirements, evaluate_all, index_statistics
+from drivesynth.verify.resume import CaseCache, cache_key
+from drivesynth.verify.searched import (
+    COUNTEREXAMPLES_DIR,
+    Replay,
+    Search,
+    merge,
+    merge_by_controller,
+    replay_counterexamples,
+    run_search,
+    search_summary,
+)
+from drivesynth.verify.sweep import CaseRunner, Progress
+from drivesynth.verify.verdicts import evaluate_all, index_statistics
 
 
 @dataclass
@@ -72,6 +85,8 @@ class Verification:
     out: Path | None = None
     wall_s: float = math.nan
     files: list[Path] = field(default_factory=list)
+    search: Search | None = None
+    resumed: int = 0                       # sampled cases read back from an interrupted run
 
     @property
     def passed(self) -> bool:
@@ -82,46 +97,6 @@ class Verification:
     def exit_code(self) -> int:
         """0 when every requirement passes, 1 when one fails."""
         return 0 if self.passed else 1
-
-
-def as_campaign(campaign: Campaign | str | os.PathLike | None) -> Campaign:
-    """A campaign from a Campaign, a path, a name in verification/campaigns/ or None (default).
-
-    Parameters
-    ----------
-    campaign : Campaign, str, path or None
-
-    Returns
-    -------
-    Campaign
-    """
-    if isinstance(campaign, Campaign):
-        return campaign
-    return load_campaign(campaign_path(campaign))
-
-
-def load_campaign_requirements(campaign: Campaign) -> list[Requirements]:
-    """The campaign's requirement files, each checked against its indices and controllers.
-
-    Parameters
-    ----------
-    campaign : Campaign
-
-    Returns
-    -------
-    list of Requirements
-
-    Raises
-    ------
-    drivesynth.base.errors.SpecError
-        For an unknown index or controller name.
-    """
-    out = []
-    for p in campaign.requirement_paths:
-        r = load_requirements(p)
-        check_requirements(r, campaign.controllers)
-        out.append(r)
-    return out
 
 
 def columns(rows: list[dict]) -> list[str]:
@@ -188,24 +163,6 @@ def read_indices_csv(path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def _json_clean(x):
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {str(k): _json_clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_clean(v) for v in x]
-    if hasattr(x, "item"):          # numpy scalars
-        return _json_clean(x.item())
-    return x
-
-
-def to_json(obj) -> str:
-    """JSON text of ``obj`` (indented, NaN and infinities as null, numpy scalars as numbers)."""
-    return json.dumps(_json_clean(obj), indent=2, allow_nan=False) + "\n"
-
-
-
 def default_out(campaign: Campaign) -> Path:
     """The default report folder, ``reports/<campaign name>/`` under the repository (or the working folder)."""
     root = repo_root() or Path.cwd()
@@ -251,6 +208,12 @@ def _write(v: Verification, out_dir: Path, finish) -> list[Path]:
         with staged_folder(out_dir) as st:
             written = [atomic_write_text(st.path / "indices.csv", rows_to_csv(v.rows)),
                        atomic_write_text(st.path / "summary.json", to_json(v.summary))]
+            if v.search is not None:
+                written.append(atomic_write_text(st.path / "falsification.json", to_json(
+                    falsification_summary(v.campaign, v.search.method, v.search.seed, v.search.budget,
+                                          v.search.results))))
+                for name, text in v.search.files.items():
+                    atomic_write_text(st.path / COUNTEREXAMPLES_DIR / name, text, make_parents=True)
             if finish is not None:
                 written += list(finish(st.path, v))
     except Interrupted as e:
@@ -271,7 +234,8 @@ _NO_ROOM = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
 def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=None, workers: int | None = None,
                     scheduler: str | None = None, progress: bool | None = None, client=None,
                     write: bool = True, finish: Callable[[Path, Verification], list[Path]] | None = None,
-                    max_cases: int = MAX_CASES) -> Verification:
+                    max_cases: int = MAX_CASES, search_budget: int | None = None,
+                    resume: bool = False) -> Verification:
     """Run a campaign and judge it (see the module docstring).
 
     Parameters
@@ -296,6 +260,12 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
         replaced only when it returns.
     max_cases : int
         The most cases the campaign may have (a SpecError before anything is drawn otherwise).
+    search_budget : int, optional
+        Runs per closed-loop target of the ``[falsify]`` search instead of the campaign's (0: no search;
+        the counterexamples of ``[falsify].replay`` are replayed all the same).
+    resume : bool
+        Reuse the cases an interrupted run of the same campaign, seed and code left beside ``out``
+        (:mod:`drivesynth.verify.resume`); the results are those of an uninterrupted run, byte for byte.
 
     Returns
     -------
@@ -307,23 +277,60 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     out_dir = None
     if write:
         out_dir = check_out(out if out is not None else default_out(camp))
+    search = None
+    replays: list[Replay] = []
+    cache = CaseCache(out_dir, cache_key(camp, max_cases), resume) if out_dir is not None else None
     try:
         cases = expand(camp, max_cases)
         ctx = Context.of(camp)
         t0 = time.perf_counter()
-        rows = run_cases(cases, ctx, workers=workers, scheduler=scheduler, progress=progress, client=client)
+        done = dict(cache.rows) if cache is not None else {}
+        todo = [c for c in cases if c.index not in done]
+        with CaseRunner(ctx, workers, scheduler, client) as runner:
+            bar = Progress(len(cases), progress)
+            bar.update(len(cases) - len(todo))
+            try:
+                rows = runner.run(todo, bar.update, cache.writer() if cache is not None else None)
+            finally:
+                bar.close()
+                if cache is not None:
+                    cache.close()
+            rows = sorted(list(done.values()) + rows, key=lambda r: r["case"])
+            wall = time.perf_counter() - t0
+            if search_budget != 0:
+                search = run_search(camp, ctx, reqs, runner, budget=search_budget, progress=progress, rows=rows)
+        replays = replay_counterexamples(camp)
     except Interrupted as e:
         if out_dir is not None:
             e.note = f"nothing written, {out_dir} is as it was"
+            if cache is not None and cache.kept:
+                e.note += f"; {cache.kept} finished cases kept for the same command with --resume"
         raise
-    wall = time.perf_counter() - t0
+    search_s = time.perf_counter() - t0 - wall
     ref = _campaign_ref(camp)
     verdicts = evaluate_all(reqs, rows, ref)
+    by_controller = controller_verdicts(reqs, rows, ref)
+    merge(verdicts, search, replays)
+    merge_by_controller(by_controller, search)
     summary = build_summary(camp, reqs, rows, verdicts, wall, workers, scheduler or (client and "client"))
-    summary["by_controller"] = controller_verdicts(reqs, rows, ref)
-    v = Verification(camp, reqs, rows, verdicts, summary, out_dir, wall)
+    summary["falsification"] = search_summary(search, replays)
+    if summary["falsification"] is not None:
+        summary["run"]["search_s"] = search_s
+    summary["by_controller"] = by_controller
+    v = Verification(camp, reqs, rows, verdicts, summary, out_dir, wall, search=search)
+    v.resumed = len(done)
     if write and out_dir is not None:
-        v.files = _write(v, out_dir, finish)
+        try:
+            v.files = _write(v, out_dir, finish)
+        except Interrupted as e:
+            if cache is not None and cache.kept and "results complete" not in (e.note or ""):
+                e.note = (e.note or "") + f"; {cache.kept} finished cases kept for the same command with --resume"
+            raise
+        except InputError as e:
+            if cache is None or not cache.kept:
+                raise
+            raise InputError(f"{e}; {cache.kept} finished cases kept for the same command with --resume") from None
+        cache.clear()
     return v
 
 

@@ -134,51 +134,152 @@ def run_cases(cases: Sequence[Case], ctx: Context, workers: int | None = None, s
 
     ``client``: an existing ``dask.distributed.Client`` (used instead of
     connecting to ``scheduler``).  ``progress``: None draws a bar only on a
-    terminal.
+    terminal.  ``on_row``: called with each row as its chunk finishes.
     """
     cases = list(cases)
-    if workers is not None and workers < 1:
-        raise InputError(f"--workers {workers}: must be >= 1; fix: give a positive number of worker processes")
     bar = Progress(len(cases), progress)
+    on_rows = None if on_row is None else (lambda part: [on_row(r) for r in part])
     try:
-        if scheduler is not None or client is not None:
-            rows = _run_dask(cases, ctx, scheduler, client, bar)
-        else:
-            n = default_workers() if workers is None else int(workers)
-            rows = _run_local(cases, ctx, n, bar)
+        with CaseRunner(ctx, workers, scheduler, client) as runner:
+            return runner.run(cases, bar.update, on_rows)
     finally:
         bar.close()
-    rows.sort(key=lambda r: r["case"])
-    return rows
 
 
-def _run_local(cases: list[Case], ctx: Context, workers: int, bar: Progress) -> list[dict]:
-    if not cases:
-        return []
-    rows: list[dict] = []
-    if workers <= 1 or len(cases) <= 2:
-        for c in cases:
-            rows.append(run_case(c, ctx).row)
-            bar.update()
+class CaseRunner:
+    """Where many batches of cases of one context run: one local pool or one Dask connection for all of them.
+
+    ``run_cases`` makes one for its cases; a search that runs hundreds of small batches (a DE generation, a
+    CMA-ES population) keeps one open, so that the pool starts once (after the first case has warmed the
+    simulator up in this process) instead of once per batch.  The rows are those of
+    :func:`~drivesynth.verify.cases.run_case`, however and wherever they ran.
+
+        with CaseRunner(ctx, workers=2) as runner:
+            rows = runner.run(cases)
+
+    Parameters
+    ----------
+    ctx : Context
+        The vehicle, scenarios and controllers every case refers to.
+    workers : int, optional
+        Local worker processes (None: all cores; 1: in this process).
+    scheduler : str, optional
+        A Dask scheduler's address (instead of the local pool).
+    client : dask.distributed.Client, optional
+        An existing Dask client (not closed on exit).
+    """
+
+    def __init__(self, ctx: Context, workers: int | None = None, scheduler: str | None = None, client=None):
+        if workers is not None and workers < 1:
+            raise InputError(f"--workers {workers}: must be >= 1; fix: give a positive number of worker processes")
+        self.ctx = ctx
+        self.workers = default_workers() if workers is None else int(workers)
+        self.scheduler, self.client = scheduler, client
+        self._own_client = False
+        self._ctx_future = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._warm = False
+
+    def __enter__(self) -> CaseRunner:
+        if self.scheduler is not None and self.client is None:
+            self.client = connect(self.scheduler)
+            self._own_client = True
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(abort=exc_type is not None)
+
+    def close(self, abort: bool = False) -> None:
+        """End the pool (at once when ``abort``: pending work cancelled, workers ended) and an own Dask client."""
+        if self._pool is not None:
+            if abort:
+                _end_pool(self._pool)
+            else:
+                self._pool.shutdown()
+            self._pool = None
+        if self.client is not None:
+            if self._ctx_future is not None and abort:
+                try:
+                    self.client.cancel([self._ctx_future])
+                except Exception:  # noqa: BLE001 - a lost connection must not hide the reason for aborting
+                    pass
+            if self._own_client:
+                self.client.close()
+                self.client = None
+        self._ctx_future = None
+
+    def run(self, cases: Sequence[Case], on_progress: Callable[[int], None] | None = None,
+            on_rows: Callable[[list[dict]], None] | None = None) -> list[dict]:
+        """The rows of ``cases``, ordered by case index.
+
+        Parameters
+        ----------
+        cases : sequence of Case
+        on_progress : callable, optional
+            Called with the number of cases of each finished chunk.
+        on_rows : callable, optional
+            Called with the rows of each finished chunk, as they come (e.g. to keep them on disk).
+
+        Returns
+        -------
+        list of dict
+        """
+        cases = list(cases)
+        report = _reporter(on_progress, on_rows)
+        if self.client is not None:
+            rows = self._run_dask(cases, report)
+        else:
+            rows = self._run_local(cases, report)
+        rows.sort(key=lambda r: r["case"])
         return rows
-    # warm up here (loads / compiles the simulator once), then fork
-    rows.append(run_case(cases[0], ctx).row)
-    bar.update()
-    rest = cases[1:]
-    mp = multiprocessing.get_context(start_method())
-    size = _chunk_size(len(rest), workers)
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(rest)), mp_context=mp, initializer=_init_worker,
-                             initargs=(ctx,))
-    try:
-        futs = {ex.submit(run_chunk, ch): len(ch) for ch in _chunks(rest, size)}
+
+    def _run_local(self, cases: list[Case], report: Callable[[list[dict]], None]) -> list[dict]:
+        rows: list[dict] = []
+        if not cases:
+            return rows
+        if self.workers <= 1 or (self._pool is None and len(cases) <= 2):
+            for c in cases:
+                rows.append(run_case(c, self.ctx).row)
+                report(rows[-1:])
+            self._warm = True
+            return rows
+        rest = cases
+        if not self._warm:
+            # warm up here (loads / compiles the simulator once), then fork
+            rows.append(run_case(cases[0], self.ctx).row)
+            report(rows[-1:])
+            self._warm = True
+            rest = cases[1:]
+        if self._pool is None:
+            mp = multiprocessing.get_context(start_method())
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp, initializer=_init_worker,
+                                             initargs=(self.ctx,))
+        size = _chunk_size(len(rest), self.workers)
+        futs = [self._pool.submit(run_chunk, ch) for ch in _chunks(rest, size)]
         for f in as_completed(futs):
-            rows.extend(f.result())
-            bar.update(futs[f])
-    except BaseException:
-        _end_pool(ex)
-        raise
-    ex.shutdown()
-    return rows
+            part = f.result()
+            rows.extend(part)
+            report(part)
+        return rows
+
+    def _run_dask(self, cases: list[Case], report: Callable[[list[dict]], None]) -> list[dict]:
+        distributed = _dask()
+        client = self.client
+        if self._ctx_future is None:
+            self._ctx_future = client.scatter(self.ctx, broadcast=True, hash=False)  # a fresh key: no race
+        nworkers = max(1, len(client.scheduler_info().get("workers", {})))
+        size = _chunk_size(len(cases), nworkers)
+        futs = [client.submit(run_chunk, ch, self._ctx_future, pure=False) for ch in _chunks(cases, size)]
+        rows: list[dict] = []
+        try:
+            for f in distributed.as_completed(futs):
+                part = f.result()
+                rows.extend(part)
+                report(part)
+        except BaseException:
+            client.cancel(futs)          # nothing left running on the cluster for this run
+            raise
+        return rows
 
 
 def _dask():
@@ -190,34 +291,77 @@ def _dask():
     return distributed
 
 
-def _run_dask(cases: list[Case], ctx: Context, scheduler: str | None, client, bar: Progress) -> list[dict]:
+def _reporter(on_progress: Callable[[int], None] | None,
+              on_rows: Callable[[list[dict]], None] | None) -> Callable[[list[dict]], None]:
+    """One callback for a finished chunk's rows: keep them (``on_rows``), then count them (``on_progress``)."""
+    def report(part: list[dict]) -> None:
+        if on_rows is not None:
+            on_rows(part)
+        if on_progress is not None:
+            on_progress(len(part))
+    return report
+
+
+def connect(scheduler: str):
+    """A ``dask.distributed.Client`` of the scheduler at ``scheduler`` (an InputError when none answers there).
+
+    Parameters
+    ----------
+    scheduler : str
+        The address, e.g. ``tcp://127.0.0.1:8786``.
+
+    Returns
+    -------
+    dask.distributed.Client
+    """
     distributed = _dask()
-    own = client is None
-    if own:
-        try:
-            client = distributed.Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
-                             f"{str(exc).splitlines()[0] if str(exc) else ''}); fix: start a scheduler there "
-                             "(dask scheduler) or check the address, e.g. tcp://127.0.0.1:8786") from None
+    _probe(scheduler)
     try:
-        nworkers = max(1, len(client.scheduler_info().get("workers", {})))
-        ctx_f = client.scatter(ctx, broadcast=True, hash=False)   # a fresh key: no race with an earlier release
-        size = _chunk_size(len(cases), nworkers)
-        futs = [client.submit(run_chunk, ch, ctx_f, pure=False) for ch in _chunks(cases, size)]
-        rows: list[dict] = []
+        return distributed.Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); fix: start a scheduler there "
+                         "(dask scheduler) or check the address, e.g. tcp://127.0.0.1:8786") from None
+
+
+#: Seconds a scheduler has to answer the probe of :func:`connect`.
+PROBE_TIMEOUT_S = 10.0
+
+
+def _probe(scheduler: str, timeout: float = PROBE_TIMEOUT_S) -> None:
+    """Ask the server at ``scheduler`` who it is, and refuse it unless a Dask scheduler answers in time.
+
+    ``distributed.Client`` waits forever on a server that accepts the connection and then says nothing
+    in Dask's protocol (an HTTP server, say), or misreads its reply as a frame of exabytes; a one-message
+    exchange under a deadline tells the two apart first.
+    """
+    import asyncio  # noqa: PLC0415 - the probe's event loop, only for --scheduler
+
+    from distributed.comm import connect as comm_connect  # noqa: PLC0415 - with the dask extra only
+
+    fix = "fix: give the address of a Dask scheduler (dask scheduler prints it), e.g. tcp://127.0.0.1:8786"
+
+    async def ask():
+        comm = await comm_connect(scheduler, timeout=timeout)
         try:
-            for f in distributed.as_completed(futs):
-                part = f.result()
-                rows.extend(part)
-                bar.update(len(part))
-        except BaseException:
-            client.cancel(futs + [ctx_f])          # nothing left running on the cluster for this run
-            raise
-        return rows
-    finally:
-        if own:
-            client.close()
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(ask(), timeout))
+    except TimeoutError:
+        raise InputError(f"--scheduler {scheduler}: no answer in the Dask protocol within {timeout:g} s; "
+                         f"{fix}") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); {fix}") from None
+    except Exception as exc:  # noqa: BLE001 - whatever a foreign server's bytes make of Dask's decoder
+        raise InputError(f"--scheduler {scheduler}: the server there is not a Dask scheduler "
+                         f"({type(exc).__name__}); {fix}") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise InputError(f"--scheduler {scheduler}: the server there is not a Dask scheduler; {fix}")
 
 
 def warm_dask(client) -> None:
@@ -230,4 +374,4 @@ def _warm() -> bool:
     return True
 
 
-__all__ = ["Progress", "default_workers", "run_cases", "run_chunk", "warm_dask"]
+__all__ = ["CaseRunner", "Progress", "connect", "default_workers", "run_cases", "run_chunk", "warm_dask"]
