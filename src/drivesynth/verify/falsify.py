@@ -56,7 +56,7 @@ from drivesynth.verify.sweep import CaseRunner, Progress
 __all__ = ["DEFAULT_BUDGET", "METHODS", "NAN_FAIL", "NAN_PASS", "BudgetSpent", "Evaluator", "Falsification",
            "TargetResult", "Worst", "counterexample_texts", "counterexamples", "de_settings", "default_falsify_out",
            "falsification_summary", "falsify", "governing", "normalised_margin", "objective", "search_target",
-           "search_targets"]
+           "search_targets", "violations"]
 
 #: The search methods.
 METHODS = SEARCH_METHODS
@@ -539,15 +539,27 @@ def counterexample_texts(camp: Campaign, results: list[TargetResult], method: st
         File name (``<name>.toml``, :func:`~drivesynth.verify.falsify_files.counterexample_name`) -> text.
     """
     texts: dict[str, str] = {}
+    for r, rid, name in violations(camp, results):
+        w = r.worst[rid]
+        req = next(q for q in r.target.requirements if q.id == rid)
+        note = (f"{req.index} = {w.value!r} against {req.sense} {req.threshold:g}, normalised margin "
+                f"{w.margin:.6g}, run {w.run} of {method} seed {seed}")
+        texts[name] = counterexample_toml(camp, r.target, w.coords, seed, rid, note)
+    return texts
+
+
+def violations(camp: Campaign, results: list[TargetResult]):
+    """Each violated requirement of each target with its counterexample's file name.
+
+    Yields
+    ------
+    (TargetResult, str, str)
+        The target's result, the requirement id and ``<name>.toml``
+        (:func:`~drivesynth.verify.falsify_files.counterexample_name`).
+    """
     for r in results:
         for rid in r.violated:
-            w = r.worst[rid]
-            req = next(q for q in r.target.requirements if q.id == rid)
-            note = (f"{req.index} = {w.value!r} against {req.sense} {req.threshold:g}, normalised margin "
-                    f"{w.margin:.6g}, run {w.run} of {method} seed {seed}")
-            texts[f"{counterexample_name(camp.name, r.target, rid)}.toml"] = counterexample_toml(
-                camp, r.target, w.coords, seed, rid, note)
-    return texts
+            yield r, rid, f"{counterexample_name(camp.name, r.target, rid)}.toml"
 
 
 def counterexamples(camp: Campaign, results: list[TargetResult], method: str, seed: int,
@@ -578,11 +590,9 @@ def counterexamples(camp: Campaign, results: list[TargetResult], method: str, se
     if out_dir is None:
         return files
     shown = out_dir if shown_as is None else Path(shown_as)
-    for r in results:
-        for rid in r.violated:
-            name = f"{counterexample_name(camp.name, r.target, rid)}.toml"
-            files.append(write_counterexample(out_dir / name, texts[name]))
-            r.worst[rid].counterexample = shown / name
+    for r, rid, name in violations(camp, results):
+        files.append(write_counterexample(out_dir / name, texts[name]))
+        r.worst[rid].counterexample = shown / name
     return files
 
 

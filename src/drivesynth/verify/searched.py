@@ -28,8 +28,7 @@ import numpy as np
 from drivesynth.spec.campaign import Campaign, load_campaign
 from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.cases import Context, expand
-from drivesynth.verify.falsify import TargetResult, counterexample_texts, objective, search_targets
-from drivesynth.verify.falsify_files import counterexample_name
+from drivesynth.verify.falsify import TargetResult, counterexample_texts, objective, search_targets, violations
 from drivesynth.verify.falsify_space import Target, find_targets
 from drivesynth.verify.inputs import load_campaign_requirements
 from drivesynth.verify.sweep import CaseRunner, Progress, run_cases
@@ -146,10 +145,8 @@ def run_search(camp: Campaign, ctx: Context, reqs: list[Requirements], runner: C
     finally:
         bar.close()
     files = counterexample_texts(camp, results, fs.method, seed)
-    for r in results:
-        for rid in r.violated:
-            name = f"{counterexample_name(camp.name, r.target, rid)}.toml"
-            r.worst[rid].counterexample = Path(COUNTEREXAMPLES_DIR) / name
+    for r, rid, name in violations(camp, results):
+        r.worst[rid].counterexample = Path(COUNTEREXAMPLES_DIR) / name
     return Search(fs.method, seed, n, results, files)
 
 
