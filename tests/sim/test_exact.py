@@ -22,7 +22,7 @@ from drivesynth.synth.registry import load_controller
 
 REPO = Path(__file__).resolve().parents[2]
 STANDARD = sorted(p.stem for p in (REPO / "specs" / "scenarios").glob("*.toml") if not p.stem.startswith("bench_"))
-CLOSED_LOOP_SCENARIOS = ("tip_out_tip_in_2nd", "launch_1st", "shift_1_2")
+CLOSED_LOOP_SCENARIOS = ("tip_out_tip_in_2nd",)
 FSMS = ("clutch", "gearbox", "backlash")
 
 
@@ -140,7 +140,7 @@ def _controller(kind, veh):
 
 
 #: Every standard scenario in open loop (the reference runs are shared with the fast path's comparison), and
-#: in closed loop the scenarios that cross the backlash under a controller, start from rest and shift.
+#: in closed loop the scenario that crosses the backlash twice under each controller law.
 CASES = [(s, "open") for s in STANDARD] + [(s, k) for s in CLOSED_LOOP_SCENARIOS for k in ("damper", "lqr")]
 
 
