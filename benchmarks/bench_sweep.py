@@ -11,14 +11,13 @@ loop, with a Monte Carlo spread of mass and backlash) are run end to end
   after one warm-up pass (workers load the compiled simulator once).
 
 The three must give bit-identical rows.  What a case costs beyond its
-simulation is measured serially in this process, case by case: ``run_case``
-end to end (the plant, the simulation, the backlash analysis, every index,
-the row: ``case_ms``) and, right after it, the same case's simulation alone
-(``CasePlant.simulate`` of a freshly built plant: ``simulation_ms``);
-``case_cost_over_simulation`` is the ratio of their sums (alternating the two
-keeps a change of the host's load out of the ratio).  Then ``drivesynth
-verify`` runs the default campaign (verification/campaigns/default.toml) in a
-fresh process, end to end, as a user would (``default_campaign_s``).
+simulation is measured in one more serial pass in this process: every case
+end to end as ``run_case`` runs it (the plant, the simulation, the backlash
+analysis, every index, the row: ``case_ms``) with its simulation step timed
+alone (``simulation_ms``); ``case_cost_over_simulation`` is their ratio.
+Then ``drivesynth verify`` runs the default campaign
+(verification/campaigns/default.toml) in a fresh process, end to end, as a
+user would (``default_campaign_s``).
 
     python benchmarks/bench_sweep.py [--json] [--cases N] [--workers N] [--no-dask] [--no-default]
 """
@@ -53,18 +52,26 @@ def _rate(n, f):
 
 
 def _case_cost(cases, ctx):
-    """(mean end-to-end ms per case, mean simulation-alone ms per case), the two alternating per case."""
-    from drivesynth.verify.cases import case_plant, run_case
+    """(mean end-to-end ms per case, mean simulation-alone ms per case) of one serial pass.
+
+    Each case runs as ``run_case`` runs it, its three steps timed: the plant (``case_plant``), the
+    simulation (``CasePlant.simulate``) and the row (``case_row``: the backlash analysis, every index).
+    End to end is the sum, the simulation alone the middle step: the same runs, nothing run twice (a
+    second simulation of a case right after its first would find warm caches and look faster).
+    """
+    from drivesynth.verify.cases import case_plant, case_row
 
     case_s = sim_s = 0.0
     for c in cases:
-        t = time.perf_counter()
-        run_case(c, ctx)
-        case_s += time.perf_counter() - t
+        t0 = time.perf_counter()
         plant = case_plant(c, ctx)
-        t = time.perf_counter()
-        plant.simulate()
-        sim_s += time.perf_counter() - t
+        t1 = time.perf_counter()
+        res = plant.simulate()
+        t2 = time.perf_counter()
+        case_row(c, ctx, plant, res)
+        t3 = time.perf_counter()
+        case_s += t3 - t0
+        sim_s += t2 - t1
     n = len(cases)
     return 1e3 * case_s / n, 1e3 * sim_s / n
 
@@ -140,20 +147,26 @@ def main(argv=None):
             out["default_campaign_verdict"] = s["verdict"]
     if a.json:
         print(json.dumps(out))
-        return 0
-    print(f"{n} x 10 s closed-loop cases, {workers} workers (baseline: {out['baseline']})")
+    else:
+        _report(out, serial_s, par_s)
+    return 0
+
+
+def _report(out, serial_s, par_s):
+    """The figures as text."""
+    serial, par = out["serial_scenarios_per_s"], out["scenarios_per_s"]
+    print(f"{out['cases']} x 10 s closed-loop cases, {out['workers']} workers (baseline: {out['baseline']})")
     print(f"  serial         {serial:8.1f} scenarios/s   ({serial_s:.2f} s)")
     print(f"  process pool   {par:8.1f} scenarios/s   ({par_s:.2f} s, {par / serial:.2f} x serial)")
-    print(f"  a case end to end {case_ms:.2f} ms, its simulation alone {sim_ms:.2f} ms "
+    print(f"  a case end to end {out['case_ms']:.2f} ms, its simulation alone {out['simulation_ms']:.2f} ms "
           f"({out['case_cost_over_simulation']:.3f} x)")
     if out["dask_scenarios_per_s"] is not None:
         print(f"  Dask local     {out['dask_scenarios_per_s']:8.1f} scenarios/s   "
               f"({out['dask_vs_local']:.2f} x the process pool)")
-    print(f"  bit-identical: {identical}")
+    print(f"  bit-identical: {out['bit_identical']}")
     if out["default_campaign_s"] is not None:
         print(f"  default campaign: {out['default_campaign_cases']} cases in {out['default_campaign_s']:.1f} s "
               f"end to end (verdict {out['default_campaign_verdict']}, exit {out['default_campaign_exit']})")
-    return 0
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from drivesynth.base.signal import detrend_linear
 from drivesynth.verify import indices as I
 from drivesynth.verify import iso2631
 from drivesynth.verify.indices import (
@@ -231,6 +232,16 @@ def test_lowpass_zero_phase_gain_and_phase():
     short = np.array([1.0, 2.0, 3.0])
     np.testing.assert_allclose(lowpass_zero_phase(short, fs, fc), short, atol=1e-3)
     assert lowpass_zero_phase(np.ones((2, 5)), fs, fc).shape == (2, 5)
+
+
+def test_detrend_linear_is_scipys_detrend_bit_for_bit():
+    """The noise floor's least-squares detrend with its design matrix cached is scipy.signal.detrend."""
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 10, 500, 2999):
+        x = 1.3 + np.linspace(0.0, 0.4, n) + 1e-3 * rng.normal(size=n)
+        for rec in (x, x[::-1], np.round(x, 2)):
+            assert np.array_equal(detrend_linear(rec), signal.detrend(rec))
+    assert detrend_linear(np.array([])).size == 0
 
 
 @pytest.mark.parametrize("fs, fc, n", [(1000.0, 10.0, 5001), (1000.0, 10.0, 302), (200.0, 10.0, 2000),

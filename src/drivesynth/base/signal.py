@@ -14,9 +14,10 @@ import math
 from functools import lru_cache
 
 import numpy as np
+from scipy import linalg as _linalg
 from scipy import signal as _sig
 
-__all__ = ["clear_caches", "lowpass_zero_phase"]
+__all__ = ["clear_caches", "detrend_linear", "lowpass_zero_phase"]
 
 
 @lru_cache(maxsize=64)
@@ -29,9 +30,48 @@ def _design(fs: float, fc: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     return sos, zi
 
 
+@lru_cache(maxsize=64)
+def _trend_design(n: int) -> np.ndarray:
+    """``scipy.signal.detrend``'s design matrix of a line over n samples: columns ``i / n`` (i = 1..n) and 1."""
+    A = np.ones((n, 2))
+    A[:, 0] = np.arange(1, n + 1, dtype="d") / n
+    A.setflags(write=False)
+    return A
+
+
+def detrend_linear(x) -> np.ndarray:
+    """``scipy.signal.detrend(x)`` (type "linear", no breakpoints) of a 1-D record, bit-identical.
+
+    The same least-squares line (``scipy.linalg.lstsq`` on detrend's design matrix) is subtracted; the
+    design matrix is cached per length and detrend's general axis and breakpoint handling, most of its
+    cost on a short record, is left out.  The tests compare it with ``scipy.signal.detrend``.
+
+    Parameters
+    ----------
+    x : array_like
+        The record, 1-D.
+
+    Returns
+    -------
+    ndarray
+        The record less its least-squares line (same unit), float.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise ValueError("detrend_linear() needs a 1-D record")
+    n = x.size
+    if n == 0:
+        return x.copy()
+    A = _trend_design(n)
+    col = x.reshape(n, 1)
+    coef = _linalg.lstsq(A, col, check_finite=False)[0]
+    return (col - A @ coef).reshape(n)
+
+
 def clear_caches() -> None:
     """Forget the cached filter designs (the results do not depend on them; the tests check that)."""
     _design.cache_clear()
+    _trend_design.cache_clear()
 
 
 def _odd_extend(x: np.ndarray, pad: int) -> np.ndarray:

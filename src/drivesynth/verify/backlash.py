@@ -244,10 +244,11 @@ def quasi_static_torque(P, x, modes, u, t_demand, t_fric, t_clutch):
     """
     # a run in one gear with the clutch closed throughout (most of them) has one ratio and one inertia:
     # they are taken as scalars, which gives every sample the same value as the per-sample arrays
-    gear = modes[:, L.M_GEAR].astype(np.int64)
-    if np.all(gear == gear[0]):
+    gear = modes[:, L.M_GEAR]
+    if (gear == gear[0]).all():
         r = 0.0 if gear[0] == 0 else P[int(P[L.RATIO_OFF]) + int(gear[0]) + 1]
     else:
+        gear = gear.astype(np.int64)
         r = P[int(P[L.RATIO_OFF]) + gear + 1]
         r = np.where(gear == 0, 0.0, r)
     cl = modes[:, L.M_CLUTCH]
@@ -261,6 +262,8 @@ def quasi_static_torque(P, x, modes, u, t_demand, t_fric, t_clutch):
     wv = np.ascontiguousarray(x[:, L.OMEGA_V])    # read more than once: one strided pass each
     ww = np.ascontiguousarray(x[:, L.OMEGA_W])
     q = u[:, L.U_SLOPE] * 0.01
+    if (q == q[0]).all():
+        q = q[0]                      # one slope all run: its term is the same number at every sample
     load = (P[L.T_ROLL] * _sat(wv, P[L.V_EPS]) + P[L.G_ACC] * P[L.M_V] * P[L.R_EFF] * q / np.sqrt(1.0 + q * q)
             + P[L.AIR_COEF] * wv * np.abs(wv) + u[:, L.U_TBRAKE] * _sat(ww, P[L.V_EPS]) + P[L.B_W] * ww)
     j_es = j_up * r * r + P[L.J_HAT]

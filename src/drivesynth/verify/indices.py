@@ -32,7 +32,7 @@ from scipy import fft as _fft
 from scipy import signal as _sig
 
 from drivesynth.base import signal as _signal
-from drivesynth.base.signal import lowpass_zero_phase
+from drivesynth.base.signal import detrend_linear, lowpass_zero_phase
 from drivesynth.verify import iso2631
 from drivesynth.verify.catalogue import EVENT_RENAMED
 
@@ -134,21 +134,26 @@ def _crossing(tw: np.ndarray, y: np.ndarray, level: float, k_from: int = 0) -> t
     return float(tw[k - 1] + (level - y0) / (y1 - y0) * (tw[k] - tw[k - 1])), k
 
 
+def _parabola(ym: float, y0: float, yp: float) -> tuple[float, float]:
+    """The vertex of the parabola through three equally spaced samples around ``y0``: (offset in samples,
+    clipped to +-0.5, and value)."""
+    den = ym - 2.0 * y0 + yp
+    p = 0.5 * (ym - yp) / den if den != 0 else 0.0
+    p = min(max(p, -0.5), 0.5)
+    return p, y0 - 0.25 * (ym - yp) * p
+
+
 def _refine(y: np.ndarray, k: np.ndarray):
-    """Parabolic sub-sample refinement of extrema at indices ``k``: (offset, value)."""
+    """Parabolic sub-sample refinement of extrema at indices ``k``: (offset, value) arrays (the sample
+    itself at the ends of ``y``).  A loop over the few peaks of a window: numpy's per-call cost exceeds
+    the arithmetic here."""
     k = np.asarray(k, dtype=int)
     off = np.zeros(k.shape)
     val = y[k].astype(float)
-    inner = (k > 0) & (k < y.size - 1)
-    if inner.any():
-        ki = k[inner]
-        ym, y0, yp = y[ki - 1], y[ki], y[ki + 1]
-        den = ym - 2.0 * y0 + yp
-        with np.errstate(divide="ignore", invalid="ignore"):
-            p = np.where(den != 0, 0.5 * (ym - yp) / den, 0.0)
-        p = np.clip(p, -0.5, 0.5)
-        off[inner] = p
-        val[inner] = y0 - 0.25 * (ym - yp) * p
+    last = y.size - 1
+    for j, i in enumerate(k.tolist()):
+        if 0 < i < last:
+            off[j], val[j] = _parabola(float(y[i - 1]), float(y[i]), float(y[i + 1]))
     return off, val
 
 
@@ -342,32 +347,29 @@ def _noise_floor(tw: np.ndarray, a_f: np.ndarray, iss: int, i1: int, xs: np.ndar
             if NOISE_SIGMAS * hi < below or (lo > NOISE_MAX_FRACTION * mag
                                              and NOISE_SIGMAS * lo > NOISE_MAX_SWING * swing):
                 return 0.0
-        noise = float(np.std(_sig.detrend(tail)))
+        noise = float(np.std(detrend_linear(tail)))
         if not (noise <= NOISE_MAX_FRACTION * mag or NOISE_SIGMAS * noise <= NOISE_MAX_SWING * swing):
             noise = 0.0
     return noise
 
 
 def _shuffle_extrema(xs: np.ndarray, prom: float) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the maxima and minima of ``xs`` that stand out by at least ``prom`` (m/s^2)."""
+    """Indices of the maxima and minima of ``xs`` that stand out by at least ``prom`` (m/s^2).
+
+    Without a maximum the minima are not searched (an empty list: nothing reads them then, the first
+    peak-to-peak is 0 and there is no frequency or damping).
+    """
     # quantise to prom/1000 so that rounding-level wiggles on flat stretches
     # are not local extrema (keeps find_peaks' prominence search cheap)
     xq = np.round(xs * (1000.0 / prom)) if prom > 0 else xs
     pq = 1000.0 if prom > 0 else 0.0
     kmax, _ = _sig.find_peaks(xq, prominence=pq)
+    if kmax.size == 0:
+        return kmax, kmax
     kmin, _ = _sig.find_peaks(-xq, prominence=pq)
     # the quantisation can give two maxima of a flat top the same height, and then each one's prominence
     # reaches past the other; judged on x itself, the ripple between them is what it is
     return _merge_shallow(xs, kmax, prom), _merge_shallow(-xs, kmin, prom)
-
-
-def _refine_one(ym: float, y0: float, yp: float) -> float:
-    """The value of :func:`_refine` at one inner sample ``y0`` between ``ym`` and ``yp`` (the same arithmetic,
-    on Python floats)."""
-    den = ym - 2.0 * y0 + yp
-    p = 0.5 * (ym - yp) / den if den != 0 else 0.0
-    p = min(max(p, -0.5), 0.5)
-    return y0 - 0.25 * (ym - yp) * p
 
 
 def _first_shuffle_pp(xs: np.ndarray, kmax: np.ndarray, kmin: np.ndarray) -> float:
@@ -376,12 +378,12 @@ def _first_shuffle_pp(xs: np.ndarray, kmax: np.ndarray, kmin: np.ndarray) -> flo
         return 0.0
     m = int(kmax[0])
     n = xs.size
-    vmax = _refine_one(float(xs[m - 1]), float(xs[m]), float(xs[m + 1])) if 0 < m < n - 1 else float(xs[m])
+    vmax = _parabola(float(xs[m - 1]), float(xs[m]), float(xs[m + 1]))[1] if 0 < m < n - 1 else float(xs[m])
     later = kmin[kmin > m]
     if later.size:
         j = int(later[0])
         # refined on -xs, as the minima were found
-        vmin = -_refine_one(-float(xs[j - 1]), -float(xs[j]), -float(xs[j + 1])) if 0 < j < n - 1 else float(xs[j])
+        vmin = -_parabola(-float(xs[j - 1]), -float(xs[j]), -float(xs[j + 1]))[1] if 0 < j < n - 1 else float(xs[j])
     else:
         vmin = float(xs[m:].min())
     return float(vmax - vmin)
