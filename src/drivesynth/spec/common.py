@@ -19,6 +19,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
+import math
 import operator
 import os
 import re
@@ -654,6 +655,8 @@ def apply_dotted(
 
 
 __all__ = [
+    "toml_key",
+    "toml_value",
     "DEFAULT_VEHICLE_REL",
     "NOTHING",
     "SCENARIOS_REL",
@@ -685,3 +688,31 @@ __all__ = [
     "spec_error",
     "validate_model",
 ]
+
+
+_TOML_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def toml_key(k: str) -> str:
+    """A TOML key: bare when it may be, quoted otherwise (dotted parameter keys)."""
+    return k if _TOML_BARE_KEY.match(k) else toml_value(k)
+
+
+def toml_value(v: Any) -> str:
+    """One TOML value: boolean, string, inline table, array or number (floats with ``repr``: exact)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{toml_key(str(k))} = {toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, int):
+        return repr(int(v))
+    f = float(v)
+    if math.isnan(f):
+        return "nan"
+    if math.isinf(f):
+        return "inf" if f > 0 else "-inf"
+    return repr(f)

@@ -8,6 +8,7 @@ CLI turn it into a :class:`~drivesynth.spec.scenario.Scenario` here, so that pla
 
 from __future__ import annotations
 
+from drivesynth.spec.common import toml_value
 from drivesynth.spec.scenario import Scenario
 
 __all__ = ["GAINS_FORMAT", "scenario_dict", "scenario_from_gains", "scenario_toml"]
@@ -107,17 +108,7 @@ def scenario_toml(data: dict, name: str | None = None) -> str:
     """
     d = scenario_dict(data, name)
 
-    def val(v):
-        """One TOML value: a boolean, string, inline table, list or number."""
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
+    val = toml_value
 
     lines = [f"# Generated from controllers/gains/{data['name']}.json by drivesynth.synth.trajopt.scenario_toml;",
              "# T_e is the plan's feedforward (a controller from the gain file commands T_e instead).", ""]

@@ -15,45 +15,18 @@ search's own: ``drivesynth verify FILE`` runs exactly the searched case and ``dr
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 from typing import Any
 
 from drivesynth.base.io import atomic_write_text
 from drivesynth.spec.campaign import Campaign, Damper, GainFile
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.common import repo_root, toml_key, toml_value
 from drivesynth.verify.falsify_space import SPEED_KEY, Target
 
 __all__ = ["counterexample_name", "counterexample_toml", "write_counterexample"]
 
 _NOT_PLAIN = re.compile(r"[^A-Za-z0-9_-]+")
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _key(k: str) -> str:
-    """A TOML key: bare when it may be, quoted otherwise (dotted parameter keys)."""
-    return k if _BARE_KEY.match(k) else _val(k)
-
-
-def _val(v: Any) -> str:
-    """One TOML value: boolean, string, inline table, array or number (floats with ``repr``: exact)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_key(str(k))} = {_val(x)}" for k, x in v.items()) + " }"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_val(x) for x in v) + "]"
-    if isinstance(v, int):
-        return repr(int(v))
-    f = float(v)
-    if math.isnan(f):
-        return "nan"
-    if math.isinf(f):
-        return "inf" if f > 0 else "-inf"
-    return repr(f)
 
 
 def counterexample_name(campaign: str, target: Target, requirement_id: str) -> str:
@@ -146,23 +119,23 @@ def counterexample_toml(camp: Campaign, target: Target, coords: dict[str, float]
              f"# Run: drivesynth verify FILE    replay: drivesynth verify FILE --case {target.sweep}.0000."
              f"{target.controller}", "",
              "[campaign]",
-             f"name = {_val(name)}",
-             f"description = {_val(f'counterexample of {requirement_id}: {target.id} of campaign {camp.name}')}",
+             f"name = {toml_value(name)}",
+             f"description = {toml_value(f'counterexample of {requirement_id}: {target.id} of campaign {camp.name}')}",
              f"seed = {int(seed)}",
-             f"vehicle = {_val(_path(camp.vehicle.source))}",
-             f"requirements = {_val([_path(p) for p in camp.requirement_paths])}", "",
+             f"vehicle = {toml_value(_path(camp.vehicle.source))}",
+             f"requirements = {toml_value([_path(p) for p in camp.requirement_paths])}", "",
              "[controllers]",
-             f"{_key(target.controller)} = {_val(_controller_entry(camp, target.controller))}", "",
-             f"[scenarios.{_key(target.scenario)}]"]
-    lines += [f"{_key(k)} = {_val(v)}" for k, v in _scenario_entry(camp, target.scenario).items()]
-    lines += ["", "[[sweep]]", f"name = {_val(target.sweep)}", f"controllers = {_val([target.controller])}",
-              f"scenarios = {_val([target.scenario])}"]
+             f"{toml_key(target.controller)} = {toml_value(_controller_entry(camp, target.controller))}", "",
+             f"[scenarios.{toml_key(target.scenario)}]"]
+    lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in _scenario_entry(camp, target.scenario).items()]
+    lines += ["", "[[sweep]]", f"name = {toml_value(target.sweep)}", f"controllers = {toml_value([target.controller])}",
+              f"scenarios = {toml_value([target.scenario])}"]
     if target.gear is not None and speed is not None:
-        lines.append(f"points = [[{int(target.gear)}, {_val(float(speed))}]]")
+        lines.append(f"points = [[{int(target.gear)}, {toml_value(float(speed))}]]")
     elif target.gear is not None:
         lines.append(f"gears = [{int(target.gear)}]")
     elif speed is not None:
-        lines.append(f"speeds_kmh = [{_val(float(speed))}]")
+        lines.append(f"speeds_kmh = [{toml_value(float(speed))}]")
     lines.append("draws = 1")
     grid = {}
     for d in target.dims:
@@ -171,10 +144,10 @@ def counterexample_toml(camp: Campaign, target: Target, coords: dict[str, float]
         v = vals[d.key]
         grid[d.key] = {"factor": [coords[d.key]]} if isinstance(v, list) else [v]
     if grid:
-        lines += ["", "[sweep.grid]"] + [f"{_key(k)} = {_val(v)}" for k, v in grid.items()]
+        lines += ["", "[sweep.grid]"] + [f"{toml_key(k)} = {toml_value(v)}" for k, v in grid.items()]
     sens = {k: v for k, v in target.sensors.items() if v}
     if sens:
-        lines += ["", "[sweep.sensors]"] + [f"{k} = {_val(v)}" for k, v in sens.items()]
+        lines += ["", "[sweep.sensors]"] + [f"{k} = {toml_value(v)}" for k, v in sens.items()]
     return "\n".join(lines) + "\n"
 
 
