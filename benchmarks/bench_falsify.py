@@ -67,7 +67,7 @@ after (other work on the machine slows the wall time, never the run counts).
 PSY-TaLiRo (``--taliro``, ``pip install -e ".[bench]"``): its ``DualAnnealing`` optimiser (scipy's
 generalised simulated annealing, no local search) minimises the same objective,
 :func:`drivesynth.verify.falsify.objective` of the target's requirements on the row of
-:func:`drivesynth.verify.cases.run_case` for the point of the same unit cube
+:func:`drivesynth.verify.case_run.run_case` for the point of the same unit cube
 (:mod:`drivesynth.verify.falsify_space`), with ``min_cost = 0`` (it stops at the first violation; the
 runs until then are those of a full run), the same budget and the search seed as its seed.  Its
 ``UniformRandom`` is the same uniform sampling as ``method="random"`` and is not run again.
@@ -300,7 +300,8 @@ def run_taliro(path: str, seed: int, budget: int) -> dict:
     from staliro.optimizers import DualAnnealing
 
     from drivesynth.spec import load_campaign
-    from drivesynth.verify.cases import Context, run_case
+    from drivesynth.verify.case_run import run_case
+    from drivesynth.verify.cases import Context
     from drivesynth.verify.falsify import normalised_margin, objective
     from drivesynth.verify.falsify_space import find_targets
     from drivesynth.verify.run import load_campaign_requirements
@@ -333,7 +334,8 @@ def run_taliro(path: str, seed: int, budget: int) -> dict:
 def warm_up(files: dict[str, Path]) -> None:
     """Run one case of every fault here, so that forked workers inherit the compiled simulator."""
     from drivesynth.spec import load_campaign
-    from drivesynth.verify.cases import Context, run_case
+    from drivesynth.verify.case_run import run_case
+    from drivesynth.verify.cases import Context
     from drivesynth.verify.falsify_space import find_targets
     from drivesynth.verify.run import load_campaign_requirements
 

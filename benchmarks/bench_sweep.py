@@ -59,7 +59,7 @@ def _case_cost(cases, ctx):
     End to end is the sum, the simulation alone the middle step: the same runs, nothing run twice (a
     second simulation of a case right after its first would find warm caches and look faster).
     """
-    from drivesynth.verify.cases import case_plant, case_row
+    from drivesynth.verify.case_run import case_plant, case_row
 
     case_s = sim_s = 0.0
     for c in cases:
@@ -87,7 +87,8 @@ def main(argv=None):
 
     from drivesynth.base.parallel import default_workers
     from drivesynth.spec.campaign import Campaign
-    from drivesynth.verify.cases import Context, expand, run_case
+    from drivesynth.verify.case_run import run_case
+    from drivesynth.verify.cases import Context, expand
     from drivesynth.verify.run import rows_to_csv
     from drivesynth.verify.sweep import run_cases, warm_dask
 

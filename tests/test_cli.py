@@ -130,7 +130,7 @@ def test_simulate_csv_columns(sim_outputs):
     for col in FSM_COLUMNS:
         assert col in df.columns
         assert df[col].dtype.kind == "i", (col, df[col].dtype)
-        assert set(df[col].unique()) <= set(L.FSM_STATES[col]), col
+        assert set(df[col].unique()) <= set(L.fsm_states(5)[col]), col      # the default car: five gears
     # 5 s at 1 ms, from 0 to 5 inclusive
     assert len(df) == 5001
     np.testing.assert_allclose(df["time[s]"], np.arange(5001) * 1e-3, atol=1e-9)

@@ -120,7 +120,7 @@ def test_synchroniser_conserves_momentum_and_books_the_loss(veh, rm):
 
 def test_closed_clutch_run_equals_the_linear_system(veh, rm):
     """tip-in in 2nd, road loads that eq. 42 takes as inputs removed: the hybrid run is eq. 42's response."""
-    sc = load_scenario(scenario_path("tip_in_2nd"))
+    sc = load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh)     # its inputs in this car's SI numbers
     lin = dataclasses.replace(rm, air_coef=0.0, T_roll=0.0)
     hm = simulate(veh, sc, model=lin)
     assert (hm["clutch"] == L.CLUTCH_CLOSE).all()

@@ -5,10 +5,11 @@ import pytest
 
 from drivesynth.base.errors import InputError
 from drivesynth.models.detailed import layout as L
-from drivesynth.sim.controllers import N_GEARS, LinearController, speed_difference_damper, tip_out_reserve
+from drivesynth.sim.controllers import LinearController, speed_difference_damper, tip_out_reserve
 from drivesynth.sim.protocol import ClutchPressureController, Controller, MatrixController, SplitController, StartsAtRun
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
+from drivesynth.spec.gears import n_slots
 
 
 @pytest.fixture(scope="module")
@@ -18,9 +19,10 @@ def veh():
 
 def _observer_like(veh, dt=0.01):
     """A 2-state LTI with E feedback and gear-dependent gains (exercises every matrix)."""
-    A, B, C = np.zeros((N_GEARS, 2, 2)), np.zeros((N_GEARS, 2, 3)), np.zeros((N_GEARS, 1, 2))
-    D, E = np.zeros((N_GEARS, 1, 3)), np.zeros((N_GEARS, 2))
-    for gi in range(N_GEARS):
+    k = n_slots(veh.n_gears)                # gear slots -1, 0, 1..N
+    A, B, C = np.zeros((k, 2, 2)), np.zeros((k, 2, 3)), np.zeros((k, 1, 2))
+    D, E = np.zeros((k, 1, 3)), np.zeros((k, 2))
+    for gi in range(k):
         A[gi] = [[0.6, 0.1], [0.0, 0.5]]
         B[gi] = [[0.01, -0.02 * (gi + 1), 0.0], [0.0, 0.0, 0.1]]
         C[gi] = [[-0.5, 0.3]]
@@ -67,7 +69,7 @@ def test_compiled_python_and_reference_run_the_same_law(veh, delay):
 def test_speed_dependent_upper_limit_is_the_same_on_every_path(veh):
     """A full-load-like curve as the upper limit: the compiled loop interpolates it at the measured engine
     speed every sample, exactly as the Python law does; where it binds the command sits on the curve."""
-    scen = load_scenario(scenario_path("tip_in_2nd"))
+    scen = load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh)  # inputs relative to the vehicle: its SI numbers
     w = np.array([100.0, 200.0, 300.0, 400.0])
     T = np.array([30.0, 50.0, 40.0, 60.0])   # binding: the tip-in asks for 80 N m at ~240-300 rad/s
     ff = lambda: LinearController.static_gain([[0.0, 0.0, 1.0]], u_min=0.0, u_max=120.0,
@@ -150,7 +152,7 @@ def test_damper_gain_per_gear(veh):
     np.testing.assert_allclose(c.D[0, 0, 0], -K[0])              # reverse: 1st gear's gain
     one = speed_difference_damper(veh, None, 4.0)
     np.testing.assert_array_equal(one.D, speed_difference_damper(veh, None, [4.0] * 5).D)
-    with pytest.raises(ValueError, match="gain"):
+    with pytest.raises(InputError, match="gain: 2 values, and vehicle default has 5 forward gears"):
         speed_difference_damper(veh, None, [1.0, 2.0])
 
 
@@ -202,7 +204,7 @@ class _PressureCommanding(_StepOnly):
 
 
 def test_controller_commanding_the_clutch_pressure_gets_it_applied(veh):
-    scen = load_scenario(scenario_path("tip_in_2nd"))
+    scen = load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh)  # inputs relative to the vehicle: its SI numbers
     ctrl = _PressureCommanding()
     assert isinstance(ctrl, ClutchPressureController)
     r = simulate(veh, scen, controller=ctrl)

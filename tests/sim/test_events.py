@@ -266,8 +266,8 @@ def test_event_log_is_a_consistent_history(std, name):
         state = int(res.modes[0, f])
         for r in mine:
             assert r["from_id"] == state, (fsm, r)
-            assert r["from"] == L.FSM_STATES[fsm][r["from_id"]]
-            assert r["to"] == L.FSM_STATES[fsm][r["to_id"]]
+            assert r["from"] == L.state_name(fsm, r["from_id"])
+            assert r["to"] == L.state_name(fsm, r["to_id"])
             state = r["to_id"]
         assert state == int(res.modes[-1, f]), fsm
     for r in rows:

@@ -193,7 +193,7 @@ def std(veh):
 
 
 def test_state_counts_match_the_paper():
-    d = describe()["H_M"]
+    d = describe(5)["H_M"]                   # the paper's car: five forward gears
     assert d["continuous_states"] == 12
     assert len(d["states"]) == 12
     assert d["discrete_states"] == 6048

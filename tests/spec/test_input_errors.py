@@ -15,8 +15,10 @@ from pathlib import Path
 import pytest
 
 from drivesynth.cli import main
+from drivesynth.spec.project import defaults_root
 
 REPO = Path(__file__).resolve().parents[2]
+SHIPPED = defaults_root()        # the defaults inside the package: what a name finds outside any project
 VEHICLE = REPO / "specs" / "vehicles" / "default.toml"
 SCENARIO = REPO / "specs" / "scenarios" / "tip_in_2nd.toml"
 CAMPAIGN = REPO / "verification" / "campaigns" / "ci.toml"
@@ -194,7 +196,8 @@ WORDING = [
     ("mpc_bool_number", SETTINGS / "mpc.toml", ("\ntraverse = true", "\ntraverse = 1"),
      "backlash.traverse", "must be true or false"),
     ("mpc_horizon_range", SETTINGS / "mpc.toml", ("delay = 0 ", "delay = -1 "), "horizon.delay", "must be >= 0"),
-    ("shift_gear_range", SETTINGS / "shift.toml", ("to_gear = 3", "to_gear = 9"), "condition.to_gear", "must be <="),
+    ("shift_gear_range", SETTINGS / "shift.toml", ("to_gear = 3", "to_gear = 9"), "condition.to_gear",
+     "gear 9 is beyond the top gear of vehicle default (5 forward gears)"),
 ]
 
 
@@ -253,7 +256,8 @@ def test_scenario_in_a_missing_folder(tmp_path, capsys):
 def test_misspelt_scenario_name(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     refused(capsys, tmp_path, ["simulate", "--scenario", "tip_in_2n"],
-            f"looked for {tmp_path / 'tip_in_2n'} and {REPO / 'specs' / 'scenarios' / 'tip_in_2n.toml'}",
+            f"looked for {tmp_path / 'tip_in_2n'} and {tmp_path / 'specs' / 'scenarios' / 'tip_in_2n.toml'} and "
+            f"{SHIPPED / 'specs' / 'scenarios' / 'tip_in_2n.toml'}",
             "did you mean tip_in_2nd?", ", ".join(SCENARIO_NAMES))
 
 
@@ -261,7 +265,8 @@ def test_misspelt_campaign_name(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     refused(capsys, tmp_path, ["verify", "cii", "--out", tmp_path / "out"],
             "no such campaign file or campaign name", "did you mean ci?",
-            f"folder {REPO / 'verification' / 'campaigns'} holds ci, default, shift_clutch")
+            f"folder {SHIPPED / 'verification' / 'campaigns'} holds ci, default, shift_clutch (shipped with "
+            "drivesynth)")
 
 
 def test_missing_spec_file_lists_its_folder(tmp_path, capsys):
@@ -290,16 +295,17 @@ def test_not_found_of_a_file_a_campaign_names(tmp_path):
     from drivesynth.spec.names import not_found
 
     rel = Path("specs") / "scenarios"
-    where, fix = not_found("tip_in_2n", tmp_path, REPO, "scenario", rel)
+    where, fix = not_found("tip_in_2n", tmp_path, [REPO], "scenario", rel)
     assert where == (f"looked for {tmp_path / 'tip_in_2n'} and {REPO / 'tip_in_2n'} and "
                      f"{REPO / rel / 'tip_in_2n.toml'}")
     assert fix.startswith("did you mean tip_in_2nd? give a scenario name (folder ")
     assert ", ".join(SCENARIO_NAMES) in fix
-    where, fix = not_found("specs/vehicles/defualt.toml", tmp_path, REPO, "vehicle")
+    where, fix = not_found("specs/vehicles/defualt.toml", tmp_path, [REPO], "vehicle")
     assert f"and {REPO / 'specs/vehicles/defualt.toml'}" in where
-    assert f"did you mean default.toml? check the path (folder {REPO / 'specs/vehicles'} holds default.toml" in fix
+    assert f"did you mean default.toml? check the path (folder {REPO / 'specs/vehicles'} holds " in fix
+    assert "default.toml" in fix.split(" holds ")[1]
     (tmp_path / "empty").mkdir()
-    _, fix = not_found("empty/x.toml", tmp_path, None, "vehicle")
+    _, fix = not_found("empty/x.toml", tmp_path, [], "vehicle")
     assert f"folder {tmp_path / 'empty'} holds no .toml file" in fix
 
 
@@ -382,12 +388,13 @@ def test_check_builds_a_plan_controller(tmp_path, capsys):
     del d["tracking"]["K_twist"]
     d["hold"] = {}
     gain.write_text(json.dumps(d))
-    refused(capsys, tmp_path, ["check", gain], f"{gain}: the shift controller cannot be built",
-            "KeyError", "re-run the design")
+    refused(capsys, tmp_path, ["check", gain], f"{gain}: tracking.K_twist is missing",
+            "re-run the design (drivesynth design shift)")
+    d["tracking"]["K_twist"] = json.loads((GAINS / "shift_default.json").read_text())["tracking"]["K_twist"]
     del d["schedule"]
     gain.write_text(json.dumps(d))
-    refused(capsys, tmp_path, ["check", gain], f"{gain}: the shift plan has no usable replay schedule",
-            "re-run drivesynth design shift")
+    refused(capsys, tmp_path, ["check", gain], f"{gain}: schedule is missing",
+            "re-run the design (drivesynth design shift)")
 
 
 def test_check_of_a_gain_file_for_another_vehicle(tmp_path, capsys):

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from drivesynth.spec import Scenario, load_scenario, scenario_path
-from drivesynth.spec.common import repo_root
 from drivesynth.spec.plan import GAINS_FORMAT, scenario_dict, scenario_from_gains, scenario_toml
+from drivesynth.spec.project import defaults_root
 
-GAINS = repo_root() / "controllers" / "gains"
+GAINS = defaults_root() / "controllers" / "gains"
 PLANS = sorted(p.stem for p in GAINS.glob("*.json")
                if json.loads(p.read_text(encoding="utf-8")).get("kind") in ("shift", "launch"))
 

@@ -91,6 +91,8 @@ def test_every_scenario_loads(path: Path, vehicle) -> None:
     assert sc.source == str(path)
     assert scenario_path(path.stem) == path
     veh = sc.apply_to(vehicle)
+    sc = sc.for_vehicle(vehicle)        # inputs stated relative to the vehicle: its SI numbers
+    assert sc.source == str(path) and not sc.relative_inputs
     assert sc.initial_omega_e(veh) >= 0
     inputs = sc.sample_inputs(sc.n_samples)
     assert set(inputs) == INPUT_KEYS
@@ -98,14 +100,14 @@ def test_every_scenario_loads(path: Path, vehicle) -> None:
         assert arr.shape == (sc.n_samples,), key
         assert np.all(np.isfinite(arr)), key
     assert inputs["gear"].dtype == np.int64
-    # clutch pressures are written for the default vehicle's P_max
+    # the clutch ends fully engaged: the vehicle's P_max
     assert inputs["P_clutch"].max() == pytest.approx(vehicle.clutch.P_max)
 
 
 def test_launch_numbers(vehicle) -> None:
-    sc = load_scenario(scenario_path("launch_1st"))
+    sc = load_scenario(scenario_path("launch_1st")).for_vehicle(vehicle)
     assert sc.n_samples == 400 and sc.output_per_sample == 10
-    assert sc.initial.clutch == "open" and sc.initial.omega_e == 73.41
+    assert sc.initial.clutch == "open" and sc.initial.omega_e == vehicle.engine.idle_speed
     u = sc.sample_inputs()
     pm = vehicle.clutch.P_max
     # 0 up to 0.3 s, 30 % of P_max at 0.8 s, 40 % at 1.2 s, P_max from 1.6 s; linear in between
@@ -117,8 +119,8 @@ def test_launch_numbers(vehicle) -> None:
     assert u["T_e"][10] == 17.0 and u["T_e"][50] == 85.0 and u["T_e"][300] == 60.0
 
 
-def test_shift_gear_sequence() -> None:
-    u = load_scenario(scenario_path("shift_1_2")).sample_inputs()
+def test_shift_gear_sequence(vehicle) -> None:
+    u = load_scenario(scenario_path("shift_1_2")).for_vehicle(vehicle).sample_inputs()
     g = u["gear"]
     assert g[114] == 1 and g[115] == 0 and g[129] == 0 and g[130] == 2 and g[-1] == 2
 
@@ -193,10 +195,7 @@ CASES = [
     ("output_dt_not_dividing", r"^output_dt = 0.01", "output_dt = 0.03", "scenario.output_dt", "whole number"),
     ("output_dt_gt_dt", r"^output_dt = 0.01", "output_dt = 0.2", "scenario.output_dt", "<= dt"),
     ("negative_duration", r"^duration = 2.0", "duration = -2.0", "scenario.duration", "must be > 0"),
-    ("initial_gear_range", r"^gear = 2", "gear = 6", "initial.gear", "must be <= 5"),
     ("initial_gear_low", r"^gear = 2", "gear = -2", "initial.gear", "must be >= -1"),
-    ("gear_table_range", r"value = \[1, 0, 2\]", "value = [1, 0, 7]", "inputs.gear.value[2]", "must be <= 5"),
-    ("gear_constant_range", r"^gear = \{.*$", "gear = 9", "inputs.gear", "must be <= 5"),
     ("gear_float", r"value = \[1, 0, 2\]", "value = [1, 0, 2.0]", "inputs.gear.value[2]", "must be an integer"),
     ("gear_linear", r"value = \[1, 0, 2\] \}", 'value = [1, 0, 2], interp = "linear" }',
      "inputs.gear.interp", "must be 'step'"),
@@ -226,6 +225,27 @@ def test_validation_errors(tmp_path: Path, case: tuple[str, str, str, str, str])
     msg = spec_error(write(tmp_path, edit(pattern, repl)))
     assert f": {key}: " in msg, msg
     assert phrase in msg, msg
+
+
+# a gear beyond the vehicle's top gear: valid on its own, refused on the vehicle (its gearbox sets the range)
+GEAR_CASES = [
+    ("initial_gear_range", r"^gear = 2", "gear = 6", "initial.gear", "gear 6 is beyond the top gear"),
+    ("gear_table_range", r"value = \[1, 0, 2\]", "value = [1, 0, 7]", "inputs.gear.value[2]",
+     "gear 7 is beyond the top gear"),
+    ("gear_constant_range", r"^gear = \{.*$", "gear = 9", "inputs.gear", "gear 9 is beyond the top gear"),
+]
+
+
+@pytest.mark.parametrize("case", GEAR_CASES, ids=[c[0] for c in GEAR_CASES])
+def test_gears_beyond_the_top_gear_of_the_vehicle(tmp_path: Path, vehicle, case) -> None:
+    _, pattern, repl, key, phrase = case
+    p = write(tmp_path, edit(pattern, repl))
+    sc = load_scenario(p)
+    with pytest.raises(SpecError) as exc:
+        sc.apply_to(vehicle)
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"{p}: {key}: {phrase} of vehicle default (5 forward gears)"), msg
+    assert "; fix: give -1 (reverse), 0 (neutral) or 1..5" in msg, msg
 
 
 def test_missing_file_and_syntax(tmp_path: Path) -> None:

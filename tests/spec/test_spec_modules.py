@@ -23,7 +23,7 @@ def test_every_module_lists_its_public_names(name):
 
 
 @pytest.mark.parametrize("module, names", [
-    ("controllers", ["CONTROLLER_KINDS", "GAIN_FILE_KEYS", "N_GEARS", "PLAN_KINDS", "ControllerSpec", "Damper",
+    ("controllers", ["CONTROLLER_KINDS", "GAIN_FILE_KEYS", "PLAN_KINDS", "ControllerSpec", "Damper",
                      "GainFile", "OpenLoop"]),
     ("sweep", ["INPUT_PARAMETERS", "Distribution", "Factor", "GridValues", "Sensors", "Sweep", "nominal_value",
                "scale_value"]),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,11 +14,12 @@ import scipy.linalg as sla
 from drivesynth import cli
 from drivesynth.base.errors import InputError
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.project import defaults_root
 from drivesynth.synth import gains
 from drivesynth.synth import registry as scli
 
-ROOT = repo_root()
+ROOT = defaults_root()
+REPO = Path(__file__).resolve().parents[2]     # the design scripts live in the repository
 SETTINGS = ROOT / "controllers" / "settings" / "lqr.toml"
 
 
@@ -50,7 +52,7 @@ def test_cli_twice_and_script_give_byte_identical_files(tmp_path, capsys):
     assert a.read_bytes() == b.read_bytes()
     assert a.with_suffix(".h").read_bytes() == b.with_suffix(".h").read_bytes()
     # the design script, in another process
-    r = subprocess.run([sys.executable, str(ROOT / "controllers" / "design_lqr.py"), "--out", str(c)],
+    r = subprocess.run([sys.executable, str(REPO / "controllers" / "design_lqr.py"), "--out", str(c)],
                        capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert c.read_bytes() == a.read_bytes()
@@ -102,7 +104,7 @@ def test_script_exit_code_on_bad_settings(tmp_path):
     s = tmp_path / "s.toml"
     s.write_text(SETTINGS.read_text().replace("[kalman]", "[kalman]\nsigma_typo = 1.0"))
     out = tmp_path / "g.json"
-    r = subprocess.run([sys.executable, str(ROOT / "controllers" / "design_lqr.py"), "--settings", str(s),
+    r = subprocess.run([sys.executable, str(REPO / "controllers" / "design_lqr.py"), "--settings", str(s),
                         "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 2
     assert "kalman.sigma_typo: unknown key" in r.stderr and not out.exists()

@@ -24,14 +24,14 @@ from drivesynth.reduction import reduce, simulate
 from drivesynth.sim.context import input_schedule
 from drivesynth.sim.controllers import LinearController
 from drivesynth.spec import Scenario, default_vehicle_path, load_scenario, load_vehicle, scenario_path
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.project import defaults_root
 from drivesynth.synth import gains, lqr, registry
 from drivesynth.synth.export import lqr_header
 from drivesynth.verify.backlash import backlash_report
 from drivesynth.verify.cases import modified_scenario
 from drivesynth.verify.indices import event_indices
 
-ROOT = repo_root()
+ROOT = defaults_root()
 SETTINGS = ROOT / "controllers" / "settings" / "lqr.toml"
 GEARS = ("1", "2", "3", "4", "5")
 DT = 0.01
@@ -213,7 +213,7 @@ def test_saturation_does_not_wind_up(veh, rm):
 
 
 def test_gear_change_passes_neutral_through_and_stays_bounded(veh, ctrl):
-    scen = load_scenario(scenario_path("shift_2_3"))
+    scen = load_scenario(scenario_path("shift_2_3")).for_vehicle(veh)  # inputs relative to the vehicle: its SI numbers
     lqr.prime(ctrl, veh, scen)
     r = simulate(veh, scen, controller=ctrl, model="Hm")
     assert r.ok
@@ -247,12 +247,11 @@ def test_initial_state_starts_without_a_transient(veh, ctrl):
     (lambda d: d["lqr"].update(twist_rate_mx=0.1), "lqr.twist_rate_mx"),
     (lambda d: d["lqr"].pop("torque_max"), "lqr.torque_max"),
     (lambda d: d["lqr"].update(torque_max=-1.0), "lqr.torque_max"),
-    (lambda d: d["lqr"].update(twist_rate_max=[0.15, 0.1]), "lqr.twist_rate_max"),
     (lambda d: d["lqr"].update(error_max=[75.0, 75.0, 75.0, 25.0, -15.0]), "lqr.error_max[4]"),
     (lambda d: d["lqr"].update(torque_max=[6.0, 6.0, 6.0, 6.0, "6"]), "lqr.torque_max[4]"),
     (lambda d: d["kalman"].update(sigma_omega_e="0.05"), "kalman.sigma_omega_e"),
     (lambda d: d["design"].update(gears=[1, 2, 2]), "design.gears"),
-    (lambda d: d["design"].update(gears=[6]), "design.gears[0]"),
+    (lambda d: d["design"].update(gears=[0]), "design.gears[0]"),
     (lambda d: d["design"].update(b_method="fit"), "design.b_method"),
     (lambda d: d["limits"].update(u_max="full_load_avg"), "limits.u_max"),
     (lambda d: d["lqr"].update(anti_windup=1.5), "lqr.anti_windup"),
@@ -482,7 +481,8 @@ CX_TIP_IN = {"body.M_v": 1379.13, "semi_axle.alpha_backlash": 0.016239, "semi_ax
 def _tip_in_5th(veh, settings, rm, plant, t_engine):
     """A 5 -> 80 N m tip-in in 5th at 80 km/h on H_M with ``plant`` applied: (backlash figures, event
     indices at the step, command [N m])."""
-    scen = modified_scenario(load_scenario(scenario_path("tip_in_2nd")), 5, 80.0, {"inputs.t_engine": t_engine})
+    scen = modified_scenario(load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh), 5, 80.0,
+                             {"inputs.t_engine": t_engine})
     v = scen.apply_to(veh).model_copy_with(plant, label="test", key_prefix="")
     P = build_params(v)
     res = simulate(v, scen, controller=lqr.controller_from_gains(json.loads(gains.dumps(

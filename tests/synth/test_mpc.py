@@ -326,7 +326,6 @@ def _toml_with(tmp_path, old, new, count=1):
 
 BAD = [
     ("twist_rate = [", "twist = [", "weights.twist", "unknown key"),
-    ("twist_rate = [0.05, 0.05, 0.05, 0.6, 1.0]", "twist_rate = [0.05, 0.6]", "weights.twist_rate", "list of 5"),
     ("twist_rate = [0.05, 0.05, 0.05, 0.6, 1.0]", "twist_rate = [0.05, 0.05, 0.05, 0.6, -1.0]",
      "weights.twist_rate[4]", ">= 0"),
     ("N = 30 ", "N = 0 ", "horizon.N", ">= 1"),
@@ -378,9 +377,10 @@ def test_design_script_writes_nothing_on_bad_settings(tmp_path):
 def test_default_gain_file_is_current(veh, content):
     """controllers/gains/mpc_default.json is what the design script writes for the default inputs."""
     from drivesynth.synth.gains import dumps
+    from drivesynth.synth.registry import design_record, settings_path
 
     p = ROOT / "controllers" / "gains" / "mpc_default.json"
-    assert p.read_text() == dumps(content)
+    assert p.read_text() == dumps({**content, "design": design_record("mpc", settings_path("mpc"))})
     assert json.loads(p.read_text())["settings"]["horizon"]["N"] == 30 and math.isfinite(content["dt"])
 
 
@@ -424,7 +424,7 @@ def _tip_out_1st(veh, settings, traverse):
     from drivesynth.verify.backlash import backlash_report
     from drivesynth.verify.cases import modified_scenario
 
-    scen = modified_scenario(load_scenario(scenario_path("tip_out_2nd")), 1, 15.0, {})
+    scen = modified_scenario(load_scenario(scenario_path("tip_out_2nd")).for_vehicle(veh), 1, 15.0, {})
     ctrl = mpc.controller_from_gains(mpc.design(veh, _with(settings, **{"backlash.traverse": traverse})))
     res = simulate(veh, scen, controller=ctrl)
     return (event_indices(res.t, res["a_vehicle"], 1.0), backlash_report(res, build_params(veh), scen).figures(),
@@ -531,7 +531,7 @@ def test_scalar_table_lookup_is_np_interp(content):
         np.testing.assert_allclose([mpc.interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)
 
 
-def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
+def test_tip_out_reserve_reaches_the_demand_reference(content, settings, veh):
     """The MPC's demand reference carries the tip-out reserve (the LQR's, per gear: wheel torque / ratio),
     through the same reference signals as every controller."""
     from drivesynth.sim.context import input_schedule
@@ -542,7 +542,7 @@ def test_tip_out_reserve_reaches_the_demand_reference(content, settings):
     assert R > 0
     for g, gd in content["gears"].items():
         assert ctrl.demand_shaping["reserve_by_gear"][int(g) + 1] == pytest.approx(R / gd["ratio"])
-    scen = load_scenario(scenario_path("tip_out_2nd"))
+    scen = load_scenario(scenario_path("tip_out_2nd")).for_vehicle(veh)
     u = input_schedule(scen)
     from drivesynth.models.detailed.layout import U_TE
     ref = reference_signals(ctrl, u, U_TE)[:, 0]
@@ -598,7 +598,7 @@ def test_cold_engine_friction_is_not_read_as_road_load(veh, settings, content):
         res = simulate(veh, _fifth_gear_cold(0.99), controller=ctrl)
         load = ctrl.road_load(float(res["omega_vehicle"][-1]))
         err[name] = abs(ctrl.estimate()[3] - load) / load
-        scen = _fifth_gear_cold(2.5)
+        scen = _fifth_gear_cold(2.5).for_vehicle(veh)
         res = simulate(veh, scen, controller=ctrl)
         impact[name] = backlash_report(res, build_params(veh), scen).figures()["bl_max_impact_speed"]
     assert err["table"] < 0.02 < 0.2 < err["line"], err

@@ -420,9 +420,9 @@ def test_committed_replay_scenarios_match_their_gain_files(gain, scen):
     """specs/scenarios/trajopt_*.toml are the replay scenarios of controllers/gains/*.json (regenerate both
     with controllers/design_<kind>.py --scenario ... when the design changes)."""
     from drivesynth.spec import scenario_path
-    from drivesynth.spec.common import repo_root
+    from drivesynth.spec.project import defaults_root
 
-    data = gains.read_gain_file(repo_root() / "controllers" / "gains" / f"{gain}.json")
+    data = gains.read_gain_file(defaults_root() / "controllers" / "gains" / f"{gain}.json")
     a = T.scenario_from_gains(data)
     b = load_scenario(scenario_path(scen))
     assert a.duration == b.duration and a.initial == b.initial
@@ -464,6 +464,6 @@ def test_hill_start_is_planned_and_its_initial_guess_stays_finite(veh):
     assert res.ok and res["clutch"][-1] == L.CLUTCH_CLOSE and res["omega_vehicle"][-1] > 1.0
     s8 = T.settings_with(T.load_launch_settings(), {"condition.slope": 8.0, "condition.T_e_after": 80.0})
     opt8 = T.LaunchOptimizer(veh, s8)
-    x0, t_slope = opt8.initial_state(s8.condition)
-    _, X, _ = opt8.guess(s8.condition, x0, t_slope)
+    x0, t_slope = opt8.initial_state(opt8.settings.condition)      # the settings in this car's SI numbers
+    _, X, _ = opt8.guess(opt8.settings.condition, x0, t_slope)
     assert all(np.all(np.isfinite(x)) for x in X)

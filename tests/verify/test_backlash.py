@@ -104,7 +104,7 @@ def veh():
 
 
 def test_real_tip_out_tip_in(veh):
-    scen = load_scenario(scenario_path("tip_out_tip_in_2nd"))
+    scen = load_scenario(scenario_path("tip_out_tip_in_2nd")).for_vehicle(veh)
     res = simulate(veh, scen)
     rep = backlash_report(res, build_params(veh), scen)
     # the demand reverses twice: to coast at the tip-out (1 s), to drive at the tip-in (3 s)
@@ -128,7 +128,7 @@ def test_real_tip_out_tip_in(veh):
 
 
 def test_destabilising_damper_crosses_back(veh):
-    scen = load_scenario(scenario_path("tip_in_2nd"))
+    scen = load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh)  # inputs relative to the vehicle: its SI numbers
     res = simulate(veh, scen, controller=speed_difference_damper(veh, 2, -1.5))
     rep = backlash_report(res, build_params(veh), scen)
     assert not rep.holds

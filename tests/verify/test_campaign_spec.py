@@ -10,11 +10,11 @@ from verify_helpers import SMALL, write
 from drivesynth.base.errors import SpecError
 from drivesynth.cli import main
 from drivesynth.spec import campaign_path, load_campaign, load_requirements
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.project import defaults_root
 from drivesynth.verify.cases import expand, sample_seed
 from drivesynth.verify.verdicts import check_requirements
 
-REQS = repo_root() / "specs" / "requirements" / "default.toml"
+REQS = defaults_root() / "specs" / "requirements" / "default.toml"
 
 
 def _one_line_exit2(capsys, argv, *needles):
@@ -102,7 +102,7 @@ def test_events_from_the_demand_tables():
 BAD_CAMPAIGNS = [
     ('gain = 4.0 }', 'gain = 4.0, kp = 1 }', "controllers.damper.kp: unknown key"),
     ('gain = 4.0 }', 'gain = [4.0, 2.0] }', "controllers.damper.gain: lists 2 gains"),
-    ('gain = 4.0 }', 'gain = [4.0, "a"] }', "controllers.damper.gain: must be a number or a list of five"),
+    ('gain = 4.0 }', 'gain = [4.0, "a"] }', "controllers.damper.gain: must be a number or a list of numbers"),
     ('kind = "damper", gain = 4.0', 'kind = "lqr", gain = 4.0', "controllers.damper.kind: unknown controller kind"),
     ('damper = { kind = "damper", gain = 4.0 }', 'damper = "controllers/gains/nope.json"',
      "controllers.damper: gain file not found"),
@@ -177,7 +177,7 @@ def test_gain_file_validation(tmp_path):
 
 
 def test_not_a_campaign(tmp_path, capsys):
-    veh = repo_root() / "specs" / "vehicles" / "default.toml"
+    veh = defaults_root() / "specs" / "vehicles" / "default.toml"
     with pytest.raises(SpecError, match="campaign: missing key: this is a vehicle spec"):
         load_campaign(veh)
     _one_line_exit2(capsys, ["verify", "no_such_campaign"], "no such campaign file or campaign name")
@@ -237,7 +237,7 @@ def test_per_event_and_parameter_columns_are_valid_indices():
     assert not is_index_column("e0.vdv")
 
 
-@pytest.mark.parametrize("path", sorted((repo_root() / "verification" / "campaigns").glob("*.toml")),
+@pytest.mark.parametrize("path", sorted((defaults_root() / "verification" / "campaigns").glob("*.toml")),
                          ids=lambda p: p.stem)
 def test_every_shipped_campaign_loads(path):
     cases = expand(load_campaign(path))
@@ -282,7 +282,7 @@ def test_plain_gain_file_with_good_limits_and_x0_loads(tmp_path):
 
 
 def _lqr_design():
-    return json.loads((repo_root() / "controllers" / "gains" / "lqr_default.json").read_text())
+    return json.loads((defaults_root() / "controllers" / "gains" / "lqr_default.json").read_text())
 
 
 def test_design_gain_file_with_a_nan_is_refused(tmp_path, capsys):

@@ -8,7 +8,8 @@ import pytest
 from verify_helpers import assert_rows_equal
 
 from drivesynth.spec import campaign_path, load_campaign
-from drivesynth.verify.cases import Context, build_controller, case_plant, case_row, expand, run_case
+from drivesynth.verify.case_run import build_controller, case_plant, case_row, run_case
+from drivesynth.verify.cases import Context, expand
 
 
 @pytest.fixture(scope="module")

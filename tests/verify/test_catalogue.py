@@ -8,16 +8,8 @@ from verify_helpers import SMALL, write
 from drivesynth.spec import load_campaign
 from drivesynth.verify import catalogue
 from drivesynth.verify.backlash import BACKLASH_KEYS
-from drivesynth.verify.cases import (
-    INDEX_KEYS,
-    META_KEYS,
-    PARAM_PREFIX,
-    PER_EVENT_KEYS,
-    SIM_KEYS,
-    Context,
-    expand,
-    run_case,
-)
+from drivesynth.verify.case_run import INDEX_KEYS, META_KEYS, PARAM_PREFIX, PER_EVENT_KEYS, SIM_KEYS, run_case
+from drivesynth.verify.cases import Context, expand
 from drivesynth.verify.indices import EVENT_KEYS, TRACE_KEYS
 from drivesynth.verify.manoeuvre import MANOEUVRE_INDEX_KEYS, MANOEUVRE_KEYS
 

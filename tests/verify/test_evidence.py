@@ -10,7 +10,8 @@ import pytest
 from verify_helpers import SMALL, write
 
 from drivesynth.spec import load_campaign
-from drivesynth.verify.cases import Context, expand, run_case
+from drivesynth.verify.case_run import run_case
+from drivesynth.verify.cases import Context, expand
 from drivesynth.verify.evidence import CASE_CHANNELS, case_evidence, prepared, same_indices, worst_cases
 
 

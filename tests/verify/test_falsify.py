@@ -15,7 +15,8 @@ from verify_helpers import write
 from drivesynth.cli import main
 from drivesynth.spec import load_campaign
 from drivesynth.spec.requirements import Requirement
-from drivesynth.verify.cases import Context, expand, replay_case, sample_seed
+from drivesynth.verify.case_run import replay_case
+from drivesynth.verify.cases import Context, expand, sample_seed
 from drivesynth.verify.falsify import (
     NAN_FAIL,
     NAN_PASS,

@@ -27,14 +27,14 @@ from drivesynth.spec import (
     load_vehicle,
     scenario_path,
 )
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.project import defaults_root
 from drivesynth.synth import gains
 from drivesynth.synth import trajopt as T
 from drivesynth.verify.cases import expand
 from drivesynth.verify.indices import prepare_trace
 from drivesynth.verify.manoeuvre import MANOEUVRE_KEYS, is_manoeuvre, manoeuvre_indices, manoeuvre_start
 
-GAINS = repo_root() / "controllers" / "gains"
+GAINS = defaults_root() / "controllers" / "gains"
 IDLE = 73.41
 FLOOR = 62.4          # engine_speed_floor in specs/requirements/default.toml
 
@@ -123,7 +123,7 @@ def test_a_clutch_that_never_locks_fails_lockup(veh, tmp_path):
 
 
 def test_pedal_steps_are_not_manoeuvres(veh):
-    scen = load_scenario(scenario_path("tip_in_2nd"))
+    scen = load_scenario(scenario_path("tip_in_2nd")).for_vehicle(veh)  # inputs relative to the vehicle: its SI numbers
     assert not is_manoeuvre(scen)
     res = simulate(veh, scen)
     m = manoeuvre_indices(res, scen)
@@ -131,7 +131,7 @@ def test_pedal_steps_are_not_manoeuvres(veh):
     # a driver's 1 -> 2 shift (specs/scenarios/shift_1_2.toml) starts when the driver lifts: T_e ramps down
     # from 1.0 s, the first 10 ms sample off its value is 1.01 s (the clutch opens from 1.0 s too, the lever
     # moves at 1.15 s)
-    sh = load_scenario(scenario_path("shift_1_2"))
+    sh = load_scenario(scenario_path("shift_1_2")).for_vehicle(veh)
     assert is_manoeuvre(sh) and manoeuvre_start(sh) == pytest.approx(1.01, abs=1e-12)
 
 
@@ -209,8 +209,8 @@ def test_a_malformed_plan_file_is_one_line_and_the_same_file_spelled_twice_is_on
     data = _plan("shift_default")
     del data["schedule"]
     p = _plan_campaign(tmp_path, gain=data)
-    with pytest.raises(SpecError, match=r"scenarios\.plan_shift\.plan: gain file .* has no usable plan .*fix: "
-                                        r"re-run drivesynth design shift"):
+    with pytest.raises(SpecError, match=r"shift\.json: schedule is missing \(controllers\.shift of .*plans\.toml\); "
+                                        r"fix: re-run the design \(drivesynth design shift\)"):
         load_campaign(p)
     # the controller names the file as given, the plan scenario through another spelling of the same path
     (tmp_path / "sub").mkdir()

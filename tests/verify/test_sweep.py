@@ -8,7 +8,8 @@ import pytest
 from verify_helpers import SMALL, assert_rows_equal, write
 
 from drivesynth.spec import load_campaign
-from drivesynth.verify.cases import Context, case_from_row, expand, replay_case, run_case
+from drivesynth.verify.case_run import case_from_row, replay_case, run_case
+from drivesynth.verify.cases import Context, expand
 from drivesynth.verify.run import read_indices_csv, rows_to_csv, verify_campaign
 from drivesynth.verify.sweep import run_cases
 

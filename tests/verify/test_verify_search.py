@@ -17,7 +17,8 @@ from drivesynth.cli import main
 from drivesynth.spec import load_campaign
 from drivesynth.spec.scenario import Scenario
 from drivesynth.spec.sweep import apply_inputs
-from drivesynth.verify.cases import Context, case_events, expand, modified_scenario, run_case
+from drivesynth.verify.case_run import run_case
+from drivesynth.verify.cases import Context, case_events, expand, modified_scenario
 from drivesynth.verify.falsify import objective, search_target
 from drivesynth.verify.falsify_space import find_targets
 from drivesynth.verify.inputs import load_campaign_requirements

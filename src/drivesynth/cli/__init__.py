@@ -1,5 +1,6 @@
 """The ``drivesynth`` command line: a package of verbs that compose the stages; no logic of its own.
 
+    drivesynth init DIR [--vehicle FILE]                      (drivesynth.cli.project)
     drivesynth info | check | simulate | reduce | compare     (drivesynth.cli.model)
     drivesynth design lqr | mpc | shift | launch              (drivesynth.cli.design)
     drivesynth verify | indices                               (drivesynth.cli.verify)
@@ -14,7 +15,7 @@ import argparse
 
 from drivesynth import __version__
 from drivesynth.base.errors import run_cli
-from drivesynth.cli import design, falsify, model, report, verify
+from drivesynth.cli import design, falsify, model, project, report, verify
 
 __all__ = ["build_parser", "main"]
 
@@ -25,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "on the hybrid models H_M / H_m of Balluchi et al.")
     p.add_argument("--version", action="version", version=f"drivesynth {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True)
+    project.add_parsers(sub)
     model.add_parsers(sub)
     design.add_parsers(sub)
     verify.add_parsers(sub)

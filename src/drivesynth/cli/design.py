@@ -6,7 +6,9 @@ design settings (``--settings``, default controllers/settings/<kind>.toml), runs
 (``--out``, default controllers/gains/<kind>_default.json; for lqr also the C header, ``--header``,
 default the same path with ``.h``; for shift and launch, with ``--scenario FILE``, the plan's replay
 scenario).  Everything is computed before anything is written, so a bad input (exit status 2) writes
-nothing.  ``--json`` prints the design (for lqr, per gear the discrete A, B, Q, R and K) as JSON.
+nothing, and the files are then replaced together or not at all: an interrupted (exit status 130 for
+Ctrl-C, 143 for SIGTERM) or failed design leaves the previous files byte for byte as they were.
+``--json`` prints the design (for lqr, per gear the discrete A, B, Q, R and K) as JSON.
 The design scripts ``controllers/design_<kind>.py`` run these verbs.
 """
 
@@ -39,16 +41,23 @@ def _scenario_out(path) -> Path | None:
 
 
 def cmd_design(args) -> int:
+    from drivesynth.base.interrupt import Interrupted
     from drivesynth.synth.registry import run_design
 
     scenario = _scenario_out(getattr(args, "scenario", None))
-    content, summary, written = run_design(args.kind, args.vehicle, args.settings, args.out,
-                                           getattr(args, "header", None))
+    more = None
     if scenario is not None:
-        from drivesynth.base.io import atomic_write_text
         from drivesynth.spec.plan import scenario_toml
 
-        written = [*written, atomic_write_text(scenario, scenario_toml(content, name=scenario.stem))]
+        def more(content):
+            return [("--scenario", scenario, scenario_toml(content, name=scenario.stem))]
+
+    try:
+        content, summary, written = run_design(args.kind, args.vehicle, args.settings, args.out,
+                                               getattr(args, "header", None), more_files=more)
+    except Interrupted as e:          # interrupted while designing: nothing was written
+        e.note = e.note or "nothing written, the previous files are as they were"
+        raise
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))
         return 0

@@ -4,8 +4,10 @@
                        [--method random|de|cma] [--seed S] [--out DIR] [--workers N] [--scheduler ADDR] [--json]
 
 Writes DIR/falsification.json (default reports/<campaign>-falsify/) and one counterexample campaign per
-violated requirement and target beside it (``drivesynth verify FILE`` runs it). Exit status: 0 no
-violation found, 1 a violation found, 2 bad input. The search stages are imported inside the command.
+violated requirement and target beside it (``drivesynth verify FILE`` runs it), all or nothing: DIR is
+replaced as a whole when the search completes, an interrupted or failed run leaves it as it was. Exit
+status: 0 no violation found, 1 a violation found, 2 bad input, 128 + the signal number when interrupted.
+The search stages are imported inside the command.
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ def add_parsers(sub) -> None:
                        description="Search the box a campaign states (its sweeps' random and grid ranges and the "
                        "speeds between its operating points) for a requirement violation, per closed-loop "
                        "controller, scenario and gear. Writes DIR/falsification.json and a replayable "
-                       "counterexample campaign per violation. Exit 0 no violation found, 1 one found, 2 bad input.")
+                       "counterexample campaign per violation, all or nothing: an interrupted or failed run leaves "
+                       "DIR as it was. Exit 0 no violation found, 1 one found, 2 bad input.")
     s.add_argument("campaign", help="campaign file or name in verification/campaigns")
     s.add_argument("--budget", type=int, default=100, metavar="N", help="simulated runs per target (default 100)")
     s.add_argument("--controller", nargs="+", metavar="NAME", help="search only these controllers")
@@ -71,7 +74,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--method", default="de", metavar="NAME",
                    help="random (uniform sampling, the baseline), de (differential evolution, default) or cma")
     s.add_argument("--seed", type=int, metavar="S", help="search seed (default: the campaign's seed)")
-    s.add_argument("--out", metavar="DIR", help="output folder (default: reports/<campaign>-falsify/)")
+    s.add_argument("--out", metavar="DIR", help="output folder, replaced as a whole when the search completes "
+                   "(default: reports/<campaign>-falsify/); a folder that is not empty and holds no "
+                   "falsification.json is refused")
     s.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes for each batch of runs (default: all cores; 1: serially)")
     s.add_argument("--scheduler", metavar="ADDR", help="run on a Dask distributed scheduler, e.g. tcp://host:8786")

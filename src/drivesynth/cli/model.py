@@ -28,8 +28,9 @@ def cmd_info(args):
     from drivesynth.models.detailed import describe
 
     veh = _vehicle(args.vehicle)
-    d = describe()
-    d["vehicle"] = {"name": veh.meta.name, "source": str(veh.source), "spec_hash": veh.spec_hash}
+    d = describe(veh.n_gears)
+    d["vehicle"] = {"name": veh.meta.name, "source": str(veh.source), "spec_hash": veh.spec_hash,
+                    "forward_gears": veh.n_gears}
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
@@ -37,6 +38,7 @@ def cmd_info(args):
     print(f"vehicle {veh.meta.name}  ({veh.source}, sha256 {veh.spec_hash[:12]})")
     print(f"H_M: {hm['continuous_states']} continuous states, {hm['discrete_states']} discrete states "
           f"({hm['discrete_states_including_transient']} counting the tire's initial Start state)")
+    print(f"  discrete states = {hm['discrete_states_formula']}, N = {veh.n_gears} forward gears")
     print("\ncontinuous states:")
     for s in hm["states"]:
         print(f"  {s['name']:<14} [{s['unit']:<5}]  {s['description']}")
@@ -69,7 +71,8 @@ def cmd_check(args):
     them; a campaign as ``verify`` does before running anything (its files, gain files and their
     controllers, its requirements against the index names and the campaign's controllers, its case
     count against the cap, every drawn plant); a requirements file against the index names; design
-    settings as ``drivesynth design`` reads them; a gain file (.json) as a campaign reads it, its
+    settings as ``drivesynth design`` reads them (their gears and per-gear lists against ``--vehicle`` or
+    the default vehicle); a gain file (.json) as a campaign reads it, its
     controller built.  Nothing is written.
     """
     from drivesynth.spec import load_vehicle
@@ -99,7 +102,8 @@ def _check_one(p: Path, veh, args):
         from drivesynth.synth.registry import KINDS
 
         mod = KINDS[kind].load()
-        getattr(mod, KINDS[kind].load_settings)(p)
+        st = getattr(mod, KINDS[kind].load_settings)(p)
+        st.check_vehicle(veh if veh is not None else _vehicle(None), str(p))   # gears and per-gear lists
         return f"{kind} design settings", []
     return _check_spec(p, veh)
 
@@ -121,6 +125,7 @@ def _check_spec(p: Path, veh):
 def _check_campaign(p: Path, args):
     """A campaign, checked as ``verify`` checks it before running a case."""
     from drivesynth.spec.plausibility import plant_warnings
+    from drivesynth.verify.case_run import check_controllers
     from drivesynth.verify.cases import MAX_CASES, check_case_count, expand
     from drivesynth.verify.run import as_campaign, load_campaign_requirements
 
@@ -131,9 +136,7 @@ def _check_campaign(p: Path, args):
         raise InputError(f"--max-cases {cap}: must be >= 1; fix: give the most cases the campaign may have")
     n = check_case_count(camp, cap)
     expand(camp, cap)                       # every drawn plant validated
-    for name, g in camp.gains.items():
-        if "format" in g:
-            _design_controller({k: v for k, v in g.items() if k != "_path"}, f"controllers.{name}")
+    check_controllers(camp)                 # every gain file's controller built, as verify does
     return (f"campaign, sha256 {camp.spec_hash[:12]}, {n} cases", plant_warnings(camp.vehicle, camp.scenario_specs))
 
 
@@ -155,6 +158,7 @@ def _check_gain_file(p: Path, veh):
 
     data = check_gain_file(p, veh)
     if "format" not in data:
+        _design_controller(data, str(p))
         return "plain state-space gain file", []
     if data["kind"] in PLAN_KINDS:           # its replay scenario, as a campaign's plan = FILE makes it
         try:
@@ -177,18 +181,10 @@ def _check_gain_file(p: Path, veh):
 
 
 def _design_controller(data: dict, where: str) -> None:
-    """Build a design's controller from its gain-file content, as a case does (InputError if it cannot be)."""
-    from drivesynth.synth.registry import load_controller
+    """Build a gain file's controller from its content, as a case does (InputError if it cannot be)."""
+    from drivesynth.verify.case_run import check_controller
 
-    try:
-        load_controller(data)
-    except ImportError as exc:
-        raise InputError(f"{where}: a {data.get('kind')} gain file needs {exc.name}, which is not available in "
-                         "this installation; fix: update drivesynth") from None
-    except (KeyError, IndexError, TypeError, ValueError) as exc:   # an entry the controller needs is missing
-        raise InputError(f"{where}: the {data.get('kind')} controller cannot be built from this gain file "
-                         f"({type(exc).__name__}: {exc}); fix: re-run the design (drivesynth design "
-                         f"{data.get('kind')})") from None
+    check_controller(data, where)
 
 
 def _settings_kind(data: dict) -> str | None:
@@ -223,7 +219,7 @@ def cmd_simulate(args):
     from drivesynth.spec.plausibility import plausibility_warnings
 
     base = _vehicle(args.vehicle)
-    scen = load_scenario(scenario_path(args.scenario))
+    scen = load_scenario(scenario_path(args.scenario)).for_vehicle(base)   # relative inputs: --vehicle's numbers
     veh = scen.apply_to(base)
     print_warnings(plausibility_warnings(veh))
     ctrl = None
@@ -316,6 +312,7 @@ def cmd_reduce(args):
 
 
 def cmd_compare(args):
+    from drivesynth.base.io import check_output_folder
     from drivesynth.report.comparison import write_comparison
     from drivesynth.spec import load_scenario, scenario_path
     from drivesynth.verify.agreement import SCENARIOS
@@ -330,8 +327,9 @@ def cmd_compare(args):
     scenarios = tuple(args.scenario) if args.scenario else SCENARIOS
     for name in scenarios:
         load_scenario(scenario_path(name))   # bad names fail here, before any work
+    # the folder is replaced as a whole (nothing is created before the runs)
+    check_output_folder(out, "comparison.json", "comparison", "comparison.json and one PNG per scenario")
     veh = _vehicle(args.vehicle)
-    out.mkdir(parents=default, exist_ok=True)
     cmp = write_comparison(veh, out, scenarios=scenarios)
     if args.json:
         print(json.dumps(cmp, indent=2, default=float))
@@ -368,7 +366,7 @@ def add_parsers(sub) -> None:
                        "2 the first invalid one (one line naming the key and the fix).")
     s.add_argument("specs", nargs="+", metavar="FILE",
                    help="a vehicle, scenario, campaign, requirements or design-settings .toml, or a gain .json")
-    s.add_argument("--vehicle", help="the vehicle scenarios and gain files are checked against "
+    s.add_argument("--vehicle", help="the vehicle scenarios, design settings and gain files are checked against "
                    "(default: specs/vehicles/default.toml; a gain file for another vehicle is then only a warning)")
     s.add_argument("--max-cases", type=int, metavar="N", default=None,
                    help="the most cases a campaign may expand to (default 200000, as verify)")
@@ -402,7 +400,9 @@ def add_parsers(sub) -> None:
     s = sub.add_parser("compare",
                        help="H_m against H_M (Sec. 4.6): shuffle per gear, clutch timing, steady state, plots")
     s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
-    s.add_argument("--out", help="folder for comparison.json and one PNG per scenario (default: reports/compare)")
+    s.add_argument("--out", help="folder for comparison.json and one PNG per scenario, replaced as a whole when "
+                   "the runs complete (default: reports/compare); a folder that is not empty and holds no "
+                   "comparison.json is refused")
     s.add_argument("--scenario", action="append",
                    help="scenario to compare (repeatable; default: launch_1st, shift_2_3, tip_out_tip_in_2nd)")
     s.add_argument("--json", action="store_true", help="print the comparison as JSON")

@@ -4,7 +4,8 @@
     drivesynth report DIR [--campaign CAMPAIGN] [--no-compare] [--workers N]
 
 Exit status: regress 0 no regression, 1 a regression, 2 bad input;
-report 0 written, 2 bad input.  The stages are imported inside the commands (a fast start).
+report 0 written (a section that cannot be drawn is marked missing in the page, with one line on stderr),
+2 bad input.  The stages are imported inside the commands (a fast start).
 """
 
 from __future__ import annotations
@@ -27,8 +28,14 @@ def cmd_report(args) -> int:
     t0 = time.perf_counter()
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be >= 1; fix: give a positive number of processes")
-    p = write_report(args.dir, campaign=args.campaign, compare_models=not args.no_compare, workers=args.workers)
+    missing: list = []
+    p = write_report(args.dir, campaign=args.campaign, compare_models=not args.no_compare, workers=args.workers,
+                     missing=missing)
     print(f"wrote {p} ({time.perf_counter() - t0:.1f} s)")
+    if missing:
+        from drivesynth.cli.verify import print_missing_sections
+
+        print_missing_sections(missing, p)
     return 0
 
 

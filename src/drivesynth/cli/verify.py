@@ -38,11 +38,12 @@ def _pct(p) -> str:
     return f"{100 * p:.3g} %"
 
 
-def _report_writer(workers, timing: dict):
+def _report_writer(workers, timing: dict, missing: list):
     """The ``finish`` step of a verification: the report, drawn in the staged folder, naming the final one.
 
     The report reads summary.json and indices.csv in the staged folder; the output folder is replaced only
-    once index.html is complete.  Its drawing time (s) goes to ``timing["report_s"]``.
+    once index.html is complete.  Its drawing time (s) goes to ``timing["report_s"]``, the sections it
+    marked missing (title, reason) to ``missing``.
     """
     def finish(staged, v):
         import time
@@ -50,11 +51,33 @@ def _report_writer(workers, timing: dict):
         from drivesynth.report.html import write_report
 
         t0 = time.perf_counter()
-        p = write_report(staged, campaign=v.campaign, workers=workers, shown_as=v.out)
+        p = write_report(staged, campaign=v.campaign, workers=workers, shown_as=v.out, missing=missing)
         timing["report_s"] = time.perf_counter() - t0
         return [p]
 
     return finish
+
+
+def print_missing_sections(missing: list, where) -> None:
+    """One line on stderr per reason the report could not draw sections (they are marked missing in it)."""
+    import sys
+
+    by_reason: dict[str, list[str]] = {}
+    for title, reason in missing:
+        by_reason.setdefault(reason, []).append(title)
+    for reason, titles in by_reason.items():
+        names = " and ".join(f"'{t}'" for t in titles)
+        print(f"drivesynth: warning: report section{'s' if len(titles) > 1 else ''} {names} not drawn ({reason}); "
+              f"marked missing in {where}", file=sys.stderr)
+
+
+def _ensure_designs(args) -> None:
+    """Design the campaign's gain files that are missing or out of date first (``--no-design``: refuse instead)."""
+    from drivesynth.spec import campaign_path
+    from drivesynth.synth.registry import ensure_designs
+
+    if isinstance(args.campaign, (str, Path)) or args.campaign is None:
+        ensure_designs(campaign_path(args.campaign), design=not getattr(args, "no_design", False))
 
 
 def cmd_verify(args) -> int:
@@ -64,6 +87,7 @@ def cmd_verify(args) -> int:
         raise InputError(f"--workers {args.workers}: must be >= 1; fix: give a positive number of worker processes")
     if args.trace is not None and args.case is None:
         raise InputError("--trace: only with --case; fix: add --case ID to replay one case and write its trace")
+    _ensure_designs(args)
     if args.case is not None:
         from drivesynth.cli.model import warn_campaign
 
@@ -72,18 +96,13 @@ def cmd_verify(args) -> int:
         return _replay(args, camp)
     if args.scheduler is not None and args.workers is not None:
         raise InputError("--workers with --scheduler: the Dask cluster has its own workers; fix: drop --workers")
-    if args.campaign is None:
-        # the main job: design (or load, when up to date) the default controllers first
-        from drivesynth.spec import campaign_path
-        from drivesynth.synth.registry import ensure_designs
-
-        ensure_designs(campaign_path(None))
     from drivesynth.cli.model import warn_campaign
 
     camp = as_campaign(args.campaign)
     warn_campaign(camp)
     timing: dict[str, float] = {}
-    finish = None if getattr(args, "no_report", False) else _report_writer(args.workers, timing)
+    missing: list = []
+    finish = None if getattr(args, "no_report", False) else _report_writer(args.workers, timing, missing)
     budget = getattr(args, "search_budget", None)
     if budget is not None and budget < 0:
         raise InputError(f"--search-budget {budget}: must be >= 0; fix: give the runs per closed-loop target "
@@ -92,6 +111,8 @@ def cmd_verify(args) -> int:
                         finish=finish, max_cases=_max_cases(args), search_budget=budget,
                         resume=getattr(args, "resume", False))
     report_s = timing.get("report_s")
+    if missing:                      # the verdict stands: only the report lacks those sections
+        print_missing_sections(missing, v.out / "index.html")
     if args.json:
         print(to_json(v.summary), end="")
         return v.exit_code
@@ -201,7 +222,8 @@ def _max_cases(args) -> int:
 
 
 def _replay(args, camp) -> int:
-    from drivesynth.verify.cases import Context, expand, find_case, run_case
+    from drivesynth.verify.case_run import run_case
+    from drivesynth.verify.cases import Context, expand, find_case
     from drivesynth.verify.run import load_campaign_requirements, to_json
     from drivesynth.verify.verdicts import case_verdicts
 
@@ -311,6 +333,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--case", metavar="ID", help="replay one case alone (case id or index from indices.csv)")
     s.add_argument("--trace", metavar="FILE", help="with --case: write the case's trace (.csv or .mat)")
     s.add_argument("--json", action="store_true", help="print summary.json (or the replayed case) on stdout")
+    s.add_argument("--no-design", action="store_true",
+                   help="do not design missing or out-of-date gain files: stop with one line naming the file, the "
+                        "reason and the command that designs it")
     s.add_argument("--no-report", action="store_true", help="do not write DIR/index.html (drivesynth report DIR)")
     s.add_argument("--max-cases", type=int, metavar="N", default=None,
                    help="the most cases the campaign may expand to (default 200000; checked before any work)")

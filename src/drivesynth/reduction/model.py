@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from drivesynth.base.errors import InputError
-from drivesynth.models.reduced.reduction import ALL_GEARS, DampingFit, ReducedModel, analytic
+from drivesynth.models.reduced.reduction import DampingFit, ReducedModel, analytic
 from drivesynth.reduction.identify import identify_damping
 
 __all__ = ["reduce"]
@@ -34,16 +34,17 @@ def reduce(veh, *, b=None, b_method: str = "lsq", cache: bool = True) -> Reduced
         if isinstance(b, dict):
             given = {int(g): float(v) for g, v in b.items()}
         else:
-            given = {g: float(b) for g in ALL_GEARS}
+            given = {g: float(b) for g in rm.gears}
     for g, v in given.items():
         if g not in rm.gears:
-            raise InputError(f"b: gear {g} does not exist; fix: use gears {ALL_GEARS}")
+            raise InputError(f"b: gear {g} does not exist; fix: use gears {tuple(rm.gears)} (reverse -1 and the "
+                             f"{len(rm.forward_gears)} forward gears of vehicle {veh.meta.name})")
         if not (v >= 0.0 and math.isfinite(v)):
             raise InputError(f"b: gear {g}: {v} is not a damping >= 0; fix: give b_i in N m s/rad")
         rm.gears[g].b = v
         rm.gears[g].fit = DampingFit("given", float("nan"), float("nan"), float("nan"), float("nan"),
                                      float("nan"), float("nan"), float("nan"))
-    todo = [g for g in ALL_GEARS if g not in given]
+    todo = [g for g in rm.gears if g not in given]
     if todo:
         for g in todo:
             fit, bval = identify_damping(veh, rm, g, method=b_method)

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drivesynth.base.io import atomic_write, atomic_write_text
+from drivesynth.base.interrupt import Interrupted
+from drivesynth.base.io import atomic_write, atomic_write_text, output_folder, unchanged
 from drivesynth.report.plots import pyplot
 from drivesynth.verify.agreement import SCENARIOS, compare
 
@@ -55,12 +56,18 @@ def plot_comparison(hM, hm, path, ht=None, title=None):
 
 
 def write_comparison(veh, out_dir, rm=None, scenarios=SCENARIOS) -> dict:
-    """Run the comparison and write ``comparison.json`` and one ``<scenario>.png`` per scenario (atomic).
+    """Run the comparison and write the folder ``out_dir``: ``comparison.json`` and one ``<scenario>.png`` each.
+
+    The runs come first; the files are then written into a staged folder that replaces ``out_dir`` as a
+    whole (:func:`drivesynth.base.io.output_folder`): an interrupted or failed run leaves the previous
+    folder exactly as it was.
 
     Parameters
     ----------
     veh : Vehicle
     out_dir : path
+        The comparison's own folder (checked by the caller, e.g. with
+        :func:`drivesynth.base.io.check_output_folder`).
     rm : ReducedModel, optional
         The reduced model (default: derived from ``veh``).
     scenarios : sequence
@@ -69,18 +76,22 @@ def write_comparison(veh, out_dir, rm=None, scenarios=SCENARIOS) -> dict:
     Returns
     -------
     dict
-        The comparison's figures and the ``files`` written.
+        The comparison's figures and the ``files`` written (in ``out_dir``).
     """
     out_dir = Path(out_dir)
-    cmp = compare(veh, rm, scenarios, keep_results=True)
+    try:
+        cmp = compare(veh, rm, scenarios, keep_results=True)
+    except Interrupted as e:
+        e.note = unchanged(out_dir)
+        raise
     results = cmp.pop("_results")
-    files = []
-    for name, (hM, hm, ht) in results.items():
-        p = out_dir / f"{name}.png"
-        atomic_write(p, lambda tmp, a=hM, b=hm, c=ht: plot_comparison(a, b, tmp, c))
-        files.append(str(p))
-    cmp["files"] = files + [str(out_dir / "comparison.json")]
-    atomic_write_text(out_dir / "comparison.json", json.dumps(cmp, indent=2, default=_json_default) + "\n")
+    with output_folder(out_dir) as st:
+        files = []
+        for name, (hM, hm, ht) in results.items():
+            atomic_write(st.path / f"{name}.png", lambda tmp, a=hM, b=hm, c=ht: plot_comparison(a, b, tmp, c))
+            files.append(str(out_dir / f"{name}.png"))
+        cmp["files"] = files + [str(out_dir / "comparison.json")]
+        atomic_write_text(st.path / "comparison.json", json.dumps(cmp, indent=2, default=_json_default) + "\n")
     return cmp
 
 

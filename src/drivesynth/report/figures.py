@@ -37,6 +37,7 @@ __all__ = [
     "encode",
     "energy_figure",
     "steps",
+    "gear_ticks",
     "trace_figure",
 ]
 
@@ -48,9 +49,13 @@ CTRL_COLORS = {"open_loop": "#888888", "damper": "#1f77b4", "lqr": "#2ca02c", "m
 #: The labels of the finite-state machines' states on a trace's y axis.
 CLUTCH_TICKS = [[0, "Open"], [1, "Slip"], [2, "Close"]]
 BACKLASH_TICKS = [[0, "Coupled-Down"], [1, "Free"], [2, "Coupled-Up"]]
-GEAR_TICKS = [[-1, "R"], [0, "N"]] + [[g, str(g)] for g in range(1, 6)]
 
 _Q = 65534          # the largest quantisation level; 65535 marks a NaN
+
+
+def gear_ticks(n_gears: int) -> list:
+    """The labels of the gearbox's states on a trace's y axis: R, N, 1..``n_gears``."""
+    return [[-1, "R"], [0, "N"]] + [[g, str(g)] for g in range(1, int(n_gears) + 1)]
 
 
 def ctrl_color(c, ctrls) -> str:
@@ -268,7 +273,8 @@ def trace_figure(ev, title) -> dict:
          "series": [_step(t, clutch, "clutch", TAB10[0], 1.4)]},
     ]
     if shifting:
-        panels.append({"ylabel": "gear", "yticks": GEAR_TICKS, "ylim": [-1.3, 5.3], "h": 80,
+        top = int(res.n_gears) if res.n_gears is not None else max(1, int(np.max(gear)))
+        panels.append({"ylabel": "gear", "yticks": gear_ticks(top), "ylim": [-1.3, top + 0.3], "h": 80,
                        "series": [_step(t, gear, "gear engaged", TAB10[5], 1.4)]})
     panels.append({"ylabel": "backlash", "yticks": BACKLASH_TICKS, "ylim": [-0.15, 2.15], "h": 70,
                    "series": [_step(t, res["backlash"], "backlash", TAB10[4], 1.4)]})

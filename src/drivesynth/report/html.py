@@ -22,6 +22,11 @@ the H_m-vs-H_M runs: they run on the process pool of
 vehicle alone, is kept in the user's cache folder by
 :func:`~drivesynth.verify.evidence.model_agreement`).
 
+A section that cannot be drawn (its drawing raises an InputError or a
+SpecError: a scenario the comparison needs cannot be found, a worst case
+cannot be replayed) is marked missing in the page with the reason, and the
+caller is told (``missing``); the other sections are drawn all the same.
+
 The file is written atomically (temporary file in DIR, then rename): a run
 that fails or is interrupted leaves the previous ``index.html`` as it was.
 """
@@ -36,13 +41,15 @@ from drivesynth.base.errors import InputError
 from drivesynth.base.io import atomic_write_text
 from drivesynth.report.evidence import hm_section, section_worst, worst_block
 from drivesynth.report.markup import CSS, esc, fmt
-from drivesynth.report.pool import Done, fork_pool, submitter
+from drivesynth.report.pool import fork_pool, run_now, submitter
 from drivesynth.report.script import SCRIPT
 from drivesynth.report.sections import section_distributions, section_energy, section_header, section_requirements
+from drivesynth.spec.names import find_file
+from drivesynth.spec.project import search_roots
 from drivesynth.verify.evidence import model_agreement, worst_cases
 from drivesynth.verify.run import as_campaign, read_indices_csv
 
-__all__ = ["build_report", "write_report"]
+__all__ = ["SECTIONS", "build_report", "missing_section", "write_report"]
 
 
 def _load(dir_: Path):
@@ -65,14 +72,34 @@ def _load(dir_: Path):
 def _campaign(summary: dict, campaign):
     """The campaign to replay from: ``campaign`` or the file summary.json names; None when not found."""
     src = campaign if campaign is not None else summary["campaign"].get("source")
+    if isinstance(src, str):         # a summary names its files relative to the project (or the shipped defaults)
+        src = find_file(src, Path.cwd(), search_roots()) or src
     try:
         return as_campaign(src)
     except (InputError, OSError, ValueError):
         return None
 
 
-def build_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None) -> str:
+#: The report's sections: (anchor, title).
+SECTIONS = (("what", "1. What was verified"), ("req", "2. Requirements"),
+            ("dist", "3. Distribution of every index per scenario class"), ("worst", "4. Worst cases: time traces"),
+            ("backlash", "5. Backlash crossings of the worst cases"),
+            ("hm", "6. Reduced model H_m against the detailed model H_M"), ("energy", "7. Energy residuals"))
+
+
+def missing_section(id_: str, title: str, reason: str) -> str:
+    """The stand-in of a section that could not be drawn: its heading and the reason."""
+    return (f'<h2 id="{esc(id_)}">{esc(title)}</h2>\n<p class="fail">This section is missing: it could not be '
+            f"drawn ({esc(reason)}).</p>")
+
+
+def build_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None,
+                 missing: list | None = None) -> str:
     """The HTML text of the report of the verification in ``dir_``.
+
+    A section whose drawing raises an :class:`~drivesynth.base.errors.InputError` (a SpecError too: e.g. a
+    scenario the H_m-vs-H_M comparison needs cannot be found) is marked missing with the reason, and the
+    other sections are drawn all the same.
 
     Parameters
     ----------
@@ -85,6 +112,8 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     workers : int, optional
         Processes running the simulations (replayed worst cases, the H_m comparison); default all
         cores, 1 runs them here.  The text is the same for any number.
+    missing : list, optional
+        Gets a ``(section title, reason)`` for each section marked missing.
 
     Returns
     -------
@@ -98,25 +127,39 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     by_id = {r["case_id"]: r for r in rows}
     worst = [(cid, reqs, by_id.get(cid)) for cid, reqs in worst_cases(summary).items()] if camp is not None else []
     compare = compare_models and camp is not None
+    why_not = ("Left out (<code>--no-compare</code>)." if not compare_models else
+               "The campaign file was not found: vehicle unknown.")
+    missing = [] if missing is None else missing
+
+    def draw(heads, fn, *args):
+        """``fn(*args)``, or each of ``heads`` marked missing with the reason when it raises an InputError."""
+        try:
+            return fn(*args)
+        except InputError as exc:       # SpecError too: this section is marked, the others are drawn
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            missing.extend((title, reason) for _, title in heads)
+            html = "\n".join(missing_section(id_, title, reason) for id_, title in heads)
+            return html if len(heads) == 1 else (html, "", {})
+
     pool = None
     try:
         # the first worst case here, before any fork: it loads the compiled simulator once, and the
         # workers inherit it (a cold worker spends seconds on that, many times a worst case's replay)
-        worst_f = [Done(worst_block(camp, *worst[0]))] if worst else []
+        worst_f = [run_now(worst_block, camp, *worst[0])] if worst else []
         pool = fork_pool(workers, n_tasks=len(worst) + (3 if compare else 0))
         submit = submitter(pool)
         worst_f += [submit(worst_block, camp, *w) for w in worst[1:]]
         # sections 1-3 here while the pool replays
-        parts = [section_header(summary, camp), section_requirements(summary), section_distributions(summary, rows)]
+        parts = [draw([SECTIONS[0]], section_header, summary, camp), draw([SECTIONS[1]], section_requirements, summary),
+                 draw([SECTIONS[2]], section_distributions, summary, rows)]
         # the comparison (cached, or its scenarios on the pool after the replays)
-        agreement = model_agreement(camp.vehicle, submit if pool is not None else None) if compare else None
-        worst_html, bl, energy = section_worst(camp, worst_f)
+        hm_html = (draw([SECTIONS[5]], lambda: hm_section(model_agreement(
+            camp.vehicle, submit if pool is not None else None), why_not)) if compare else hm_section(None, why_not))
+        worst_html, bl, energy = draw(SECTIONS[3:5], section_worst, camp, worst_f)
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    why_not = ("Left out (<code>--no-compare</code>)." if not compare_models else
-               "The campaign file was not found: vehicle unknown.")
-    parts += [worst_html, bl, hm_section(agreement, why_not), section_energy(summary, rows, energy)]
+    parts += [worst_html, bl, hm_html, draw([SECTIONS[6]], section_energy, summary, rows, energy)]
     run = summary.get("run") or {}
     parts.append(f'<hr><p class="small">Written by drivesynth report from {esc(dir_ / "summary.json")} and '
                  f"{esc(dir_ / 'indices.csv')} (verification wall time {fmt(run.get('wall_s'), 3)} s; report "
@@ -131,12 +174,12 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
 
 
 def write_report(dir_, campaign=None, compare_models: bool = True, workers: int | None = None,
-                 shown_as=None) -> Path:
+                 shown_as=None, missing: list | None = None) -> Path:
     """Build the report (:func:`build_report`) and write ``dir_/index.html`` atomically.
 
     Parameters
     ----------
-    dir_, campaign, compare_models, workers
+    dir_, campaign, compare_models, workers, missing
         As :func:`build_report` takes them.
     shown_as : path, optional
         The folder the page names as its source (default ``dir_``): the final folder when ``dir_`` is a
@@ -155,7 +198,7 @@ def write_report(dir_, campaign=None, compare_models: bool = True, workers: int 
     dir_ = Path(dir_)
     if not dir_.is_dir():
         raise InputError(f"{dir_}: not a folder; fix: give the --out folder of drivesynth verify")
-    text = build_report(dir_, campaign, compare_models, workers)
+    text = build_report(dir_, campaign, compare_models, workers, missing)
     if shown_as is not None:
         text = text.replace(esc(dir_), esc(Path(shown_as)))
     p = dir_ / "index.html"

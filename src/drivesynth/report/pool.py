@@ -13,7 +13,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 from drivesynth.base.parallel import default_workers, start_method
 
-__all__ = ["Done", "fork_pool", "submitter"]
+__all__ = ["Done", "Failed", "fork_pool", "run_now", "submitter"]
 
 
 class Done:
@@ -25,6 +25,25 @@ class Done:
     def result(self):
         """The task's value."""
         return self._v
+
+
+class Failed:
+    """A failed "future": a task run at once that raised; :meth:`result` raises it, as a pool's future does."""
+
+    def __init__(self, exc: Exception):
+        self._exc = exc
+
+    def result(self):
+        """Raise the task's exception."""
+        raise self._exc
+
+
+def run_now(fn, *args) -> Done | Failed:
+    """Run ``fn(*args)`` here; its value or its error (an ``Exception``) comes out of ``.result()``."""
+    try:
+        return Done(fn(*args))
+    except Exception as exc:  # noqa: BLE001 - re-raised by result(), where a pool's future would raise it
+        return Failed(exc)
 
 
 def fork_pool(workers: int | None, n_tasks: int) -> ProcessPoolExecutor | None:
@@ -52,5 +71,5 @@ def fork_pool(workers: int | None, n_tasks: int) -> ProcessPoolExecutor | None:
 def submitter(pool):
     """``submit(fn, *args)`` -> an object with ``.result()``: on the pool, or called at once without one."""
     if pool is None:
-        return lambda fn, *a: Done(fn(*a))
+        return run_now
     return pool.submit

@@ -13,7 +13,8 @@ import pandas as pd
 from drivesynth import __version__
 from drivesynth.report.figures import boxplot_index, energy_figure
 from drivesynth.report.markup import anchor, esc, figure, fmt, sha256
-from drivesynth.verify.cases import INDEX_KEYS, Context
+from drivesynth.verify.case_run import INDEX_KEYS
+from drivesynth.verify.cases import Context
 from drivesynth.verify.catalogue import describe, unit
 
 __all__ = [

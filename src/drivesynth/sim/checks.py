@@ -62,7 +62,7 @@ def clutch_power_check(t, der, modes) -> ClutchPowerCheck:
     denom = max(float(np.trapezoid(np.abs(pin), t)), 1e-12)
     by = {}
     cl = modes[:, L.M_CLUTCH]
-    for sid, name in L.FSM_STATES["clutch"].items():
+    for sid, name in L.CLUTCH_STATES.items():
         m = cl == sid
         if m.any():
             by[name] = {"time_s": float(m.sum() * (t[1] - t[0]) if t.size > 1 else 0.0),

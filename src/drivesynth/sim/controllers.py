@@ -8,7 +8,7 @@ in :mod:`drivesynth.sim.protocol`.  This module holds:
   matrices :func:`~drivesynth.sim.simulate.simulate` runs inside the compiled loop,
 
       u[k] = sat(C_g x_c[k] + D_g v[k]),   x_c[k+1] = A_g x_c[k] + B_g v[k] + E_g u_applied[k],
-      v = [y; ref],  g = engaged gear (matrices stacked for g = -1..5)
+      v = [y; ref],  g = engaged gear (matrices stacked for the gear slots g = -1, 0, 1..N)
 
   (a linear controller's ``initial_state(y0, ref0, gear) -> x_c`` is what it starts from; by
   default ``x0``);
@@ -30,11 +30,11 @@ from drivesynth.sim.protocol import (
     check_controller,
     step_takes_gear,
 )
+from drivesynth.spec.gears import gear_range, gear_slots, n_slots
 
-__all__ = ["MEASUREMENTS", "N_GEARS", "LinearController", "SampledController", "loop_signals",
+__all__ = ["MEASUREMENTS", "LinearController", "SampledController", "empty_stacks", "loop_signals",
            "reference_signals", "speed_difference_damper", "tip_out_reserve", "tip_out_reserve_shaping"]
 
-N_GEARS = 7  # -1 (reverse), 0 (neutral), 1..5
 MEASUREMENTS = ("omega_e", "omega_vehicle")
 
 
@@ -44,9 +44,11 @@ class LinearController:
     Parameters
     ----------
     A, B, C, D : array_like
-        The discrete state-space matrices: one matrix for every gear, or a stack over the gears
-        -1..5 (first axis 7, index gear + 1).  Shapes per gear: A (n, n), B (n, n_v), C (1, n),
-        D (1, n_v), with n_v = 2 + len(ref_names) inputs v = [omega_e, omega_vehicle [rad/s]; ref].
+        The discrete state-space matrices: one matrix for every gear (a law that does not depend on the
+        gear), or a stack over the gear slots -1, 0, 1..N of the vehicle it is designed for (first axis
+        N + 2, index gear + 1; every stack the same length).  Shapes per gear: A (n, n), B (n, n_v),
+        C (1, n), D (1, n_v), with n_v = 2 + len(ref_names) inputs v = [omega_e, omega_vehicle [rad/s]; ref].
+        :meth:`stacks` gives the matrices for a vehicle's gear slots.
     E : array_like, optional
         (n,) per gear: the applied torque [N m] fed back into the state (an observer); default 0.
     dt : float
@@ -72,11 +74,16 @@ class LinearController:
         n = A.shape[-1] if A.size else 0
         self.ref_names = tuple(ref_names)
         nv = len(MEASUREMENTS) + len(self.ref_names)
-        self.A = _stack(A, (n, n))
-        self.B = _stack(np.asarray(B, float), (n, nv))
-        self.C = _stack(np.asarray(C, float), (1, n))
-        self.D = _stack(np.asarray(D, float), (1, nv))
-        self.E = _stack(np.zeros(n) if E is None else np.asarray(E, float), (n,))
+        mats = {"A": (A, (n, n)), "B": (np.asarray(B, float), (n, nv)), "C": (np.asarray(C, float), (1, n)),
+                "D": (np.asarray(D, float), (1, nv)), "E": (np.zeros(n) if E is None else np.asarray(E, float), (n,))}
+        slots = {M.shape[0] for M, shp in mats.values() if _is_stack(M, shp)}
+        if len(slots) > 1:
+            raise ValueError(f"A, B, C, D, E: stacks over different numbers of gear slots ({sorted(slots)})")
+        #: True when the law depends on the engaged gear (its matrices are stacks over the gear slots)
+        self.scheduled = bool(slots)
+        k = slots.pop() if slots else 1          # a law for every gear: one slot, broadcast by stacks()
+        for key, (M, shp) in mats.items():
+            setattr(self, key, _stack(M, shp, k))
         self.dt = float(dt)
         self.u_min = float(u_min)
         self.u_max = float(u_max)
@@ -116,7 +123,7 @@ class LinearController:
     def output(self, t, y, ref, gear=1):
         """The command sat(C_g x_c + D_g v) [N m] of the sample, v = [y [rad/s]; ref]; the state is
         advanced by :meth:`update`."""
-        g = int(gear) + 1
+        g = int(gear) + 1 if self.scheduled else 0
         v = np.concatenate([np.asarray(y, float), np.atleast_1d(np.asarray(ref, float))])
         self._v = v
         self._g = g
@@ -140,6 +147,41 @@ class LinearController:
         self.update(u)
         return u
 
+    @property
+    def n_slots(self) -> int | None:
+        """The number of gear slots the law is scheduled on (N + 2), None for a law for every gear."""
+        return int(self.A.shape[0]) if self.scheduled else None
+
+    def check_gears(self, n_gears: int) -> None:
+        """The law against a vehicle with ``n_gears`` forward gears: a scheduled law needs one slot per gear.
+
+        Raises
+        ------
+        InputError
+            When the law is scheduled on another number of gears than the vehicle has (one line).
+        """
+        if self.scheduled and self.A.shape[0] != n_slots(n_gears):
+            have = self.A.shape[0] - 2
+            raise InputError(f"controller '{self.name}': its law is scheduled on gears -1, 0, {gear_range(have)} "
+                             f"({have} forward gears), and the vehicle has {n_gears}; fix: design the "
+                             f"controller for this vehicle (one law per gear slot -1, 0, {gear_range(n_gears)})")
+
+    def stacks(self, n_gears: int) -> tuple:
+        """(A, B, C, D, E) stacked over the gear slots -1, 0, 1..``n_gears`` of a vehicle (contiguous, first
+        axis ``n_gears`` + 2, index gear + 1), for the compiled loop.
+
+        Raises
+        ------
+        InputError
+            When the law is scheduled on another number of gears than the vehicle has (:meth:`check_gears`).
+        """
+        self.check_gears(n_gears)
+        k = n_slots(n_gears)
+        if self.scheduled:
+            return self.A, self.B, self.C, self.D, self.E
+        return tuple(np.ascontiguousarray(np.broadcast_to(M[0], (k,) + M.shape[1:]))
+                     for M in (self.A, self.B, self.C, self.D, self.E))
+
     @classmethod
     def static_gain(cls, D, **kw):
         """u = D v: a memoryless law (e.g. feedback of the measured speeds)."""
@@ -147,12 +189,24 @@ class LinearController:
         return cls(A=np.zeros((0, 0)), B=np.zeros((0, nv)), C=np.zeros((1, 0)), D=D, **kw)
 
 
-def _stack(M, shape):
-    """Broadcast one matrix to all gears, or accept a (7, *shape) stack."""
+def _is_stack(M, shape) -> bool:
+    """Whether ``M`` is a stack of matrices of ``shape`` over gear slots (one more axis, in front)."""
+    return M.ndim == len(shape) + 1 and M.shape[1:] == tuple(shape)
+
+
+def _stack(M, shape, k):
+    """A stack of ``k`` gear slots: ``M`` itself if it is one, else one matrix broadcast to every slot."""
     M = np.asarray(M, float)
-    if M.shape == (N_GEARS,) + tuple(shape):
+    if _is_stack(M, shape):
         return np.ascontiguousarray(M)
-    return np.ascontiguousarray(np.broadcast_to(M.reshape(shape), (N_GEARS,) + tuple(shape)))
+    return np.ascontiguousarray(np.broadcast_to(M.reshape(shape), (k,) + tuple(shape)))
+
+
+def empty_stacks(n_gears: int, nv: int) -> tuple:
+    """The (A, B, C, D, E) of no controller (zero states) for the compiled loop, over ``n_gears`` + 2 slots."""
+    k = n_slots(n_gears)
+    return (np.zeros((k, 0, 0)), np.zeros((k, 0, nv)), np.zeros((k, 1, 0)), np.zeros((k, 1, nv)),
+            np.zeros((k, 0)))
 
 
 def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
@@ -161,7 +215,7 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
     The twist rate of the driveline seen through the two measured speeds is
     fed back, a textbook anti-shuffle law (used by the benchmark and tests).
     With ``gear=None`` it is scheduled on the engaged gear (off in neutral).
-    ``gain``: one K for every gear, or five (gears 1..5; reverse takes 1st's):
+    ``gain``: one K for every gear, or one per forward gear 1..N of ``veh`` (reverse takes 1st's):
     the wheel-side damping of one K falls with the square of the gear ratio.
 
     Parameters
@@ -170,8 +224,8 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
         The vehicle (gear ratios, final drive).
     gear : int or None
         The one gear it acts in (the demand passes through in the others), or None for every gear.
-    gain : float or sequence of 5 floats
-        K [N m s/rad].
+    gain : float or sequence of N floats
+        K [N m s/rad], N = ``veh.n_gears``.
     dt : float
         Sample time [s].
     u_min, u_max : float
@@ -182,11 +236,13 @@ def speed_difference_damper(veh, gear, gain, dt=0.01, u_min=-60.0, u_max=145.0):
     LinearController
         A memoryless law v = [omega_e, omega_vehicle, T_e_demand] -> T_e.
     """
-    gains = [float(k) for k in gain] if np.ndim(gain) else [float(gain)] * 5
-    if len(gains) != 5:
-        raise ValueError(f"gain: one value or five (gears 1..5), got {len(gains)}")
-    D = np.zeros((N_GEARS, 1, 3))
-    for g in range(-1, 6):
+    n = veh.n_gears
+    gains = [float(k) for k in gain] if np.ndim(gain) else [float(gain)] * n
+    if len(gains) != n:
+        raise InputError(f"gain: {len(gains)} values, and vehicle {veh.meta.name} has {n} forward gears; fix: give "
+                         f"one value for every gear, or {n}: one per forward gear {gear_range(n)}")
+    D = np.zeros((n_slots(n), 1, 3))
+    for g in gear_slots(n):
         if g == 0 or (gear is not None and g != gear):
             D[g + 1, 0] = [0.0, 0.0, 1.0]
         else:
@@ -203,7 +259,8 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
 
     When the demand falls from above to within ``band`` N m of ``floor`` (a tip-out), the shaped demand
     becomes max(demand, floor + R_g exp(-(t - t_tip) / tau)), R_g = ``reserve_by_gear[g + 1]`` for the
-    gear lever g of the sample (gears -1..5); it ends when the demand leaves the floor.  A run that starts
+    gear lever g of the sample (gear slots -1, 0, 1..N; a gear beyond the list has no reserve); it ends
+    when the demand leaves the floor.  A run that starts
     at the floor has had no tip-out and gets none.  A law that would sit at the floor keeps torque on both
     sides for the shuffle after the step, fading out slower than it.
 
@@ -212,13 +269,13 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
     demand : array_like, shape (n,)
         The driver's demand per sample [N m].
     gear : array_like, shape (n,)
-        The gear lever per sample (-1..5).
+        The gear lever per sample (-1, 0, 1..N).
     dt : float
         Sample time [s].
     floor : float
         The closed-throttle torque floor [N m].
-    reserve_by_gear : sequence of 7 floats
-        R_g for gears -1..5 [N m] (engine side).
+    reserve_by_gear : sequence of floats
+        R_g for the gear slots -1, 0, 1..N [N m] (engine side).
     tau : float
         Decay time of the reserve [s].
     band : float
@@ -240,7 +297,8 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
                 k0 = k
             above = False
             if k0 >= 0:
-                R = float(reserve_by_gear[min(max(g[k] + 1, 0), len(reserve_by_gear) - 1)])
+                i = max(g[k] + 1, 0)
+                R = float(reserve_by_gear[i]) if i < len(reserve_by_gear) else 0.0
                 out[k] = max(d[k], floor + R * np.exp(-(k - k0) * dt / tau))
         else:
             k0 = -1
@@ -248,16 +306,18 @@ def tip_out_reserve(demand, gear, dt, floor, reserve_by_gear, tau, band=0.5):
     return out
 
 
-def tip_out_reserve_shaping(floor, reserve_wheel, tau, ratios):
+def tip_out_reserve_shaping(floor, reserve_wheel, tau, ratios, n_gears=None):
     """The ``demand_shaping`` dict of a controller for :func:`tip_out_reserve`: ``reserve_wheel`` N m at
     the wheel, divided by each gear's overall ratio (``ratios``: gear -> ratio; gears without one get no
-    reserve), for gears -1..5.  None when the reserve is 0 (off)."""
+    reserve), for the gear slots -1, 0, 1..``n_gears`` (default: up to the highest gear of ``ratios``).
+    None when the reserve is 0 (off)."""
     R = float(reserve_wheel)
     if R <= 0.0:
         return None
     ratios = {int(g): float(r) for g, r in ratios.items()}
+    top = int(n_gears) if n_gears is not None else max([1, *ratios])
     return {"floor": float(floor), "tau": float(tau),
-            "reserve_by_gear": [R / ratios[g] if g in ratios else 0.0 for g in range(-1, 6)]}
+            "reserve_by_gear": [R / ratios[g] if g in ratios else 0.0 for g in gear_slots(top)]}
 
 
 def reference_signals(ctrl, u_sched, index_te):
@@ -329,7 +389,7 @@ class SampledController:
         ref_k : ndarray
             The reference signals of the sample.
         gear : int
-            Engaged gear, -1..5.
+            Engaged gear, -1, 0, 1..N.
 
         Returns
         -------

@@ -14,7 +14,7 @@ from drivesynth.models.detailed.params import build_params, default_atol
 from drivesynth.sim import kernel as K
 from drivesynth.sim.checks import clutch_power_check, energy_check
 from drivesynth.sim.context import MAX_EVENTS, input_schedule, run_counters
-from drivesynth.sim.controllers import N_GEARS, LinearController, SampledController, loop_signals
+from drivesynth.sim.controllers import LinearController, SampledController, empty_stacks, loop_signals
 from drivesynth.sim.derived import ND, compute_derived
 from drivesynth.sim.exact import exact_loop, run_exact
 from drivesynth.sim.initial import initial_state
@@ -29,6 +29,7 @@ class _Run:
 
     def __init__(self, veh, scen, rtol, atol, P=None):
         sc = scen.scenario
+        scen.check_gears(veh)          # every gear the run asks for is one of the vehicle's (-1, 0, 1..N)
         self.veh = veh
         self.scen = scen
         self.dt = float(sc.dt)
@@ -61,6 +62,8 @@ def simulate_detailed(vehicle, scenario, controller=None, *, method="fast", rtol
     if method not in ("fast", "reference", "exact"):
         raise InputError(f"method: unknown '{method}'; fix: use 'fast', 'exact' or 'reference'")
     run = _Run(vehicle, scenario, rtol, atol, P)
+    if isinstance(controller, LinearController):      # its gear slots are the vehicle's, on every path
+        controller.check_gears(vehicle.n_gears)
     ref, y_noise = loop_signals(controller, run.dt, run.u_sched, L.U_TE, ref, y_noise)
     compiled_before = (bool(K.run_lti.signatures) if method == "fast"
                        else bool(exact_loop.signatures) if method == "exact" else True)
@@ -82,14 +85,12 @@ def simulate_detailed(vehicle, scenario, controller=None, *, method="fast", rtol
 
 def _run_fast_lti(run, ctrl, ref, y_noise, y_quant, delay):
     if ctrl is None:
-        nv = 2 + ref.shape[1]
-        A, B, C = np.zeros((N_GEARS, 0, 0)), np.zeros((N_GEARS, 0, nv)), np.zeros((N_GEARS, 1, 0))
-        D, E = np.zeros((N_GEARS, 1, nv)), np.zeros((N_GEARS, 0))
+        A, B, C, D, E = empty_stacks(run.veh.n_gears, 2 + ref.shape[1])
         xc = np.zeros(0)
         lo, hi = -np.inf, np.inf
         hi_w = hi_T = np.zeros(0)
     else:
-        A, B, C, D, E = ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.E
+        A, B, C, D, E = ctrl.stacks(run.veh.n_gears)
         y0 = measure(run.x, y_noise[0], y_quant)
         xc = np.ascontiguousarray(ctrl.initial_state(y0, ref[0], int(run.mode[L.M_GEAR])), float).copy()
         lo, hi = ctrl.u_min, ctrl.u_max
@@ -141,6 +142,6 @@ def finish(run, method, wall) -> SimulationResult:
         model="H_M", method=method, scenario=sc.name, vehicle=run.veh.meta.name,
         vehicle_hash=run.veh.spec_hash, t=t, x=x.copy(), modes=modes.copy(), mem=mem.copy(),
         u=u.copy(), derived=der, events=events, counters=counters, energy=energy,
-        clutch_power=cp, u_command=run.u_cmd, wall_time_s=wall)
+        clutch_power=cp, u_command=run.u_cmd, wall_time_s=wall, n_gears=run.veh.n_gears)
 
 

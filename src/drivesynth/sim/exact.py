@@ -39,7 +39,7 @@ from drivesynth.models.detailed import linear as LN
 from drivesynth.models.detailed.automaton import measure
 from drivesynth.models.detailed.hybrid import INF, repair_segments, sample_update
 from drivesynth.sim import kernel as K
-from drivesynth.sim.controllers import N_GEARS, LinearController, SampledController
+from drivesynth.sim.controllers import LinearController, SampledController, empty_stacks
 from drivesynth.sim.exact_cache import CONST, EXPM_PER_MODE, NC, NP, NSUB, NZ, cache_for
 
 __all__ = ["E_CACHE_HITS", "E_DP5_SAMPLES", "E_EXACT_STEPS", "E_FORCING_HANDOVERS", "E_GUARD_HANDOVERS",
@@ -452,15 +452,13 @@ def exact_loop(k_end, state, x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched
 def _lti_arrays(run, ctrl, ref, y_noise, y_quant):
     """The controller arguments of :func:`exact_loop` (as :func:`~drivesynth.sim.kernel.run_lti`'s)."""
     if ctrl is None:
-        nv = 2 + ref.shape[1]
-        A, B, C, D, E = (np.zeros((N_GEARS, 0, 0)), np.zeros((N_GEARS, 0, nv)), np.zeros((N_GEARS, 1, 0)),
-                         np.zeros((N_GEARS, 1, nv)), np.zeros((N_GEARS, 0)))
+        A, B, C, D, E = empty_stacks(run.veh.n_gears, 2 + ref.shape[1])
         return A, B, C, D, E, np.zeros(0), -np.inf, np.inf, np.zeros(0), np.zeros(0)
     y0 = measure(run.x, y_noise[0], y_quant)
     xc = np.ascontiguousarray(ctrl.initial_state(y0, ref[0], int(run.mode[L.M_GEAR])), float).copy()
     hi_w = np.ascontiguousarray(getattr(ctrl, "u_max_w", np.zeros(0)), float)
     hi_T = np.ascontiguousarray(getattr(ctrl, "u_max_T", np.zeros(0)), float)
-    return ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.E, xc, ctrl.u_min, ctrl.u_max, hi_w, hi_T
+    return (*ctrl.stacks(run.veh.n_gears), xc, ctrl.u_min, ctrl.u_max, hi_w, hi_T)
 
 
 def run_exact(run, controller, ref, y_noise, y_quant, delay):

@@ -415,7 +415,8 @@ def run_lti(x, mode, mem, P, atol, rtol, work, cnt, ev, u_sched, dt, out_dt,
 
     ``u_sched[k]`` holds the scheduled inputs of sample k.  With ``use_ctrl``
     T_e is replaced by the output of a linear controller scheduled on the
-    engaged gear g (matrices ``Ac[g + 1]`` ..., g = -1..5), computed at each
+    engaged gear g (matrices ``Ac[g + 1]`` ..., g = -1, 0, 1..N: the stacks carry the vehicle's gear
+    count as data, their first axis N + 2), computed at each
     sample from v = [ω_e, ω_vehicle (measured: + noise, quantised), ref[k]]:
 
         cmd = sat(C x_c + D v),   x_c <- A x_c + B v + E u_applied

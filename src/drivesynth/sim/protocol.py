@@ -10,7 +10,7 @@ once per sample with
 * ``ref``, the reference vector of the sample, one entry per name of the
   controller's ``ref_names`` (default ``("T_e_demand",)``, the driver's demand
   [N m]; see :func:`drivesynth.sim.controllers.reference_signals`);
-* ``gear``, the engaged gear (-1 reverse, 0 neutral, 1..5);
+* ``gear``, the engaged gear (-1 reverse, 0 neutral, 1..N: the vehicle's forward gears);
 
 and returning the engine torque command T_e [N m], held (ZOH) over the sample.
 
@@ -51,7 +51,7 @@ lists what the compiled loop reads).  The fast path of H_M runs an instance of
 that class inside the compiled loop, without a call into Python per sample:
 
     u[k] = sat(C_g x_c[k] + D_g v[k]),   x_c[k+1] = A_g x_c[k] + B_g v[k] + E_g u_applied[k],
-    v = [y; ref],  g = engaged gear (matrices stacked for g = -1..5)
+    v = [y; ref],  g = engaged gear (matrices stacked for the gear slots g = -1, 0, 1..N)
 
 Any other controller runs once per sample from Python; the matrices alone do
 not qualify an object for the compiled loop (its ``step`` must be the same law,
@@ -98,7 +98,7 @@ class Controller(SampleTimed, Protocol):
         ref : ndarray, shape (n_ref,)
             The reference signals of the sample (``ref_names``; the demand in N m).
         gear : int or None
-            Engaged gear, -1..5 (None outside the simulator).
+            Engaged gear, -1, 0, 1..N (None outside the simulator).
 
         Returns
         -------
@@ -146,9 +146,11 @@ class MatrixController(Controller, Protocol):
     """The matrices-carrying kind: what the compiled loop reads of a
     :class:`~drivesynth.sim.controllers.LinearController`.
 
-    Stacks over the gears g = -1..5 (first axis 7, index g + 1), n_c controller states,
-    n_v = 2 + n_ref inputs v = [y; ref]:  A (7, n_c, n_c), B (7, n_c, n_v), C (7, 1, n_c),
-    D (7, 1, n_v), E (7, n_c) (the applied torque fed back to an observer).  ``u_min``,
+    Stacks over the gear slots g = -1, 0, 1..N of the vehicle (first axis S = N + 2, index g + 1; one
+    slot for a law for every gear, which ``LinearController.stacks(N)`` broadcasts to the vehicle's
+    slots), n_c controller states, n_v = 2 + n_ref inputs v = [y; ref]:  A (S, n_c, n_c),
+    B (S, n_c, n_v), C (S, 1, n_c), D (S, 1, n_v), E (S, n_c) (the applied torque fed back to an
+    observer).  ``u_min``,
     ``u_max`` [N m] bound the command, ``u_max_w`` [rad/s] / ``u_max_T`` [N m] an optional
     upper limit over the measured engine speed (empty: none).
     """

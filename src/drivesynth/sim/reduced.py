@@ -38,7 +38,7 @@ from drivesynth.models.reduced import layout as RL
 from drivesynth.sim import kernel as K
 from drivesynth.sim.checks import clutch_power_check, energy_check
 from drivesynth.sim.context import MAX_EVENTS, input_schedule, run_counters
-from drivesynth.sim.controllers import loop_signals
+from drivesynth.sim.controllers import LinearController, loop_signals
 from drivesynth.sim.derived import DERIVED
 from drivesynth.sim.reference import run_events
 from drivesynth.sim.result import SimulationResult
@@ -115,6 +115,7 @@ class _Run:
 
     def __init__(self, rm, veh, scen):
         sc = scen.scenario
+        scen.check_gears(veh)          # every gear the run asks for is one of the vehicle's (-1, 0, 1..N)
         self.rm = rm
         self.veh = veh
         self.scen = scen
@@ -174,6 +175,8 @@ def simulate_reduced(vehicle, scenario, rm, controller=None, *, method="fast", r
                          f"(spec hash {rm.vehicle_hash[:12]}), not for this one ({vehicle.spec_hash[:12]}); "
                          "fix: build it with reduce(vehicle) on this vehicle (scenario overrides included)")
     run = _Run(rm, vehicle, scenario)
+    if isinstance(controller, LinearController):      # its gear slots are the vehicle's
+        controller.check_gears(vehicle.n_gears)
 
     ref, y_noise = loop_signals(controller, run.dt, run.u_sched, L.U_TE, ref, y_noise)
     atol = default_atol(rm) if atol is None else np.asarray(atol, float)
@@ -269,5 +272,5 @@ def finish(run, method, wall):
         model="H_m", method=method, scenario=sc.name, vehicle=run.veh.meta.name,
         vehicle_hash=run.veh.spec_hash, t=t, x=x, modes=modes, mem=mem, u=u, derived=der,
         events=run.ev[:nev].copy(), counters=counters, energy=energy, clutch_power=cp,
-        u_command=run.u_cmd, wall_time_s=wall,
+        u_command=run.u_cmd, wall_time_s=wall, n_gears=run.veh.n_gears,
         extra={"alpha_t": ("rad", xr[:, RL.ALPHA_T].copy()), "T_load": ("N m", tload)})

@@ -77,6 +77,7 @@ class SimulationResult:
     clutch_power: ClutchPowerCheck
     u_command: np.ndarray | None = None   # controller command per sample (closed loop)
     wall_time_s: float = float("nan")
+    n_gears: int | None = None   # forward gears of the vehicle simulated (its gearbox FSM: -1, 0, 1..N)
 
     # -- access --------------------------------------------------------------
     state_names = L.STATE_NAMES
@@ -135,9 +136,8 @@ class SimulationResult:
         for t, f, a, b, v in self.events:
             f = int(f)
             name = L.FSM_NAMES[f]
-            st = L.FSM_STATES[name]
-            rows.append({"time": float(t), "fsm": name, "from": st.get(int(a), str(int(a))),
-                         "to": st.get(int(b), str(int(b))), "from_id": int(a), "to_id": int(b),
+            rows.append({"time": float(t), "fsm": name, "from": L.state_name(name, int(a)),
+                         "to": L.state_name(name, int(b)), "from_id": int(a), "to_id": int(b),
                          "value": float(v)})
         return rows
 

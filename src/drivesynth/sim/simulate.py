@@ -36,7 +36,11 @@ def simulate(vehicle, scenario, controller=None, *, method="fast", rtol=1e-6, at
     optional capabilities are in :mod:`drivesynth.sim.protocol`).  ``ref``
     defaults to the signals the controller names (the scenario's T_e, the
     driver's demand), shape (n_samples, n_ref).
+
+    Inputs the scenario states relative to the vehicle (``{ of_P_max = f }``, ...) are resolved against
+    ``vehicle``, the vehicle simulated (:meth:`~drivesynth.spec.scenario.Scenario.resolved`).
     """
+    scenario = scenario.resolved(vehicle)
     if isinstance(model, ReducedModel):
         return simulate_reduced(vehicle, scenario, model, controller, method=method, rtol=rtol, atol=atol,
                                 ref=ref, y_noise=y_noise, y_quant=y_quant, delay=delay)

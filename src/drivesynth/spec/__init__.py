@@ -49,6 +49,7 @@ from drivesynth.spec.vehicle import (
     Wheel,
     default_vehicle_path,
     load_vehicle,
+    vehicle_path,
 )
 
 
@@ -123,6 +124,7 @@ __all__ = [
     "Vehicle",
     "Wheel",
     "default_vehicle_path",
+    "vehicle_path",
     "load_any",
     "load_scenario",
     "load_vehicle",

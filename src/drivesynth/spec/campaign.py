@@ -38,6 +38,7 @@ The expansion into cases (seeds, draws) is in :mod:`drivesynth.verify.cases`.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -45,7 +46,6 @@ from pydantic import Field, PrivateAttr, model_validator
 
 from drivesynth.base.errors import SpecError
 from drivesynth.spec.common import (
-    DEFAULT_VEHICLE_REL,
     Int,
     NonNeg,
     SpecDocument,
@@ -56,30 +56,34 @@ from drivesynth.spec.common import (
     forbid_unknown,
     problem,
     read_toml,
-    repo_root,
     spec_error,
 )
 from drivesynth.spec.controllers import (
     CONTROLLER_KINDS,
     GAIN_FILE_KEYS,
-    N_GEARS,
     PLAN_KINDS,
     ControllerSpec,
     Damper,
     GainFile,
     OpenLoop,
     load_gain_file,
+    resolve_damper,
 )
+from drivesynth.spec.gears import check_gear, check_per_gear
 from drivesynth.spec.names import (
     CAMPAIGNS_REL,
     PLAIN_NAME,
     REQUIREMENTS_REL,
+    SCENARIOS_REL,
+    VEHICLES_REL,
     campaign_path,
     find_file,
+    find_named,
     find_requirements,
     not_found,
 )
 from drivesynth.spec.plan import scenario_dict
+from drivesynth.spec.project import search_roots
 from drivesynth.spec.scenario import InputTable, Scenario, scenario_path
 from drivesynth.spec.sweep import (
     INPUT_PARAMETERS,
@@ -110,7 +114,6 @@ __all__ = [
     # re-exported from drivesynth.spec.controllers
     "CONTROLLER_KINDS",
     "GAIN_FILE_KEYS",
-    "N_GEARS",
     "PLAN_KINDS",
     "ControllerSpec",
     "Damper",
@@ -338,8 +341,10 @@ class Campaign(SpecDocument):
     def resolve(self) -> Campaign:
         """Load and check everything the campaign refers to.
 
-        In this order: the vehicle, the requirement files, the controllers' gain files, the scenarios
-        (each checked against the vehicle), then every sweep (:meth:`_check_sweep`).
+        In this order: the vehicle, the requirement files, the controllers' gain files (and a damper's
+        torque limits stated relative to the engine, resolved against the vehicle), the scenarios (each
+        resolved against the vehicle, :meth:`Scenario.for_vehicle`, and checked against it), then every
+        sweep (:meth:`_check_sweep`).  Every consumer of the campaign sees SI numbers.
 
         Returns
         -------
@@ -354,29 +359,33 @@ class Campaign(SpecDocument):
         """
         file = self.source
         base = Path(file).parent if file != "<memory>" else Path.cwd()
-        root = repo_root()
-        self._vehicle = self._resolve_vehicle(file, base, root)
-        self._requirement_paths = self._resolve_requirements(file, base, root)
+        roots = search_roots()
+        self._vehicle = self._resolve_vehicle(file, base, roots)
+        self._requirement_paths = self._resolve_requirements(file, base, roots)
         for name, c in self.controllers.items():
             if isinstance(c, GainFile):
-                self._gains[name] = load_gain_file(c.file, base, root, file, f"controllers.{name}", self._vehicle)
+                self._gains[name] = load_gain_file(c.file, base, roots, file, f"controllers.{name}", self._vehicle)
+            elif isinstance(c, Damper):   # torque limits relative to the engine: SI numbers of the campaign's car
+                self.controllers[name] = resolve_damper(c, self._vehicle, file, f"controllers.{name}")
+                check_per_gear(c.gain, self._vehicle, file, f"controllers.{name}.gain", "gain")
+        self._hash = None
         for name, entry in self.scenarios.items():
-            self._scenario_specs[name] = self._resolve_scenario(name, entry, file, base, root)
+            self._scenario_specs[name] = self._resolve_scenario(name, entry, file, base, roots)
         for i, sw in enumerate(self.sweep):
             self._check_sweep(i, sw, file)
         if self.falsify is not None:
-            self._replay_paths = self._resolve_replay(file, base, root)
+            self._replay_paths = self._resolve_replay(file, base, roots)
         return self
 
-    def _resolve_replay(self, file: str, base: Path, root: Path | None) -> tuple[Path, ...]:
+    def _resolve_replay(self, file: str, base: Path, roots: Sequence[Path]) -> tuple[Path, ...]:
         """The files of ``[falsify].replay``: each a campaign file or a folder of them (every ``*.toml``)."""
         out: list[Path] = []
         for i, name in enumerate(self.falsify.replay):
             p = Path(name)
-            cands = [p] if p.is_absolute() else [base / p] + ([root / p] if root is not None else [])
+            cands = [p] if p.is_absolute() else [base / p, *(r / p for r in roots)]
             hit = next((c for c in cands if c.exists()), None)
             if hit is None:
-                where, fix = not_found(name, base, root, "counterexample campaign")
+                where, fix = not_found(name, base, roots, "counterexample campaign")
                 raise spec_error(file, f"falsify.replay[{i}]", f"no such file or folder; {where}", name,
                                  f"give a counterexample campaign file or a folder of them; {fix}")
             if hit.is_dir():
@@ -385,52 +394,47 @@ class Campaign(SpecDocument):
                 out.append(hit.resolve())
         return tuple(dict.fromkeys(out))
 
-    def _resolve_vehicle(self, file: str, base: Path, root: Path | None) -> Vehicle:
-        """The vehicle of ``campaign.vehicle``: the repository's default or a vehicle spec file."""
+    def _resolve_vehicle(self, file: str, base: Path, roots: Sequence[Path]) -> Vehicle:
+        """The vehicle of ``campaign.vehicle``: a vehicle name (specs/vehicles/NAME.toml) or a vehicle spec file."""
         vkey = "campaign.vehicle"
-        if self.campaign.vehicle == "default":
-            if root is None:
-                raise spec_error(file, vkey, "cannot locate the repository for the default vehicle", "default",
-                                 "give the path of a vehicle spec, or set DRIVESYNTH_ROOT")
-            vpath = root / DEFAULT_VEHICLE_REL
-        else:
-            vpath = find_file(self.campaign.vehicle, base, root)
-            if vpath is None:
-                where, fix = not_found(self.campaign.vehicle, base, root, "vehicle")
-                raise spec_error(file, vkey, f"file not found; {where}", self.campaign.vehicle,
-                                 f'give "default" or the path of a vehicle spec .toml; {fix}')
+        v = self.campaign.vehicle
+        vpath = find_file(v, base, roots) or find_named(v, VEHICLES_REL, roots)
+        if vpath is None:
+            where, fix = not_found(v, base, roots, "vehicle", VEHICLES_REL)
+            raise spec_error(file, vkey, f"file not found; {where}", v,
+                             f"give a vehicle name or the path of a vehicle spec .toml; {fix}")
         return load_vehicle(vpath)
 
-    def _resolve_requirements(self, file: str, base: Path, root: Path | None) -> tuple[Path, ...]:
+    def _resolve_requirements(self, file: str, base: Path, roots: Sequence[Path]) -> tuple[Path, ...]:
         """The files of ``campaign.requirements`` (paths or names in specs/requirements/)."""
         paths = []
         for i, r in enumerate(self.campaign.requirements):
-            p = find_requirements(r, base, root)
+            p = find_requirements(r, base, roots)
             if p is None:
-                where, fix = not_found(r, base, root, "requirements", REQUIREMENTS_REL)
+                where, fix = not_found(r, base, roots, "requirements", REQUIREMENTS_REL)
                 raise spec_error(file, f"campaign.requirements[{i}]", f"no such requirements file or name; {where}",
                                  r, fix)
             paths.append(p)
         return tuple(paths)
 
-    def _resolve_scenario(self, name: str, entry: ScenarioEntry, file: str, base: Path, root: Path | None) -> Scenario:
+    def _resolve_scenario(self, name: str, entry: ScenarioEntry, file: str, base: Path,
+                          roots: Sequence[Path]) -> Scenario:
         """The scenario of ``[scenarios.NAME]`` (a file, a plan or inline), checked against the vehicle.
 
         A plan's scenario is also recorded in :attr:`plans`.
         """
         key = f"scenarios.{name}"
         if entry.file is not None:
-            scen = _scenario_from_file(entry.file, key, file, base, root)
+            scen = _scenario_from_file(entry.file, key, file, base, roots)
         elif entry.plan is not None:
-            scen, plan = _scenario_from_plan(entry.plan, key, file, base, root, self.vehicle)
+            scen, plan = _scenario_from_plan(entry.plan, key, file, base, roots, self.vehicle)
             self._plans[name] = plan
         else:
             scen = Scenario.from_dict(entry.spec, source=f"{file}: {key}.spec")
         if entry.events is not None:
             _check_events(entry.events, scen, key, file)
-        # the scenario must fit the vehicle as it stands
-        scen.apply_to(self.vehicle)
-        return scen
+        # the scenario must fit the vehicle as it stands; its relative inputs become the campaign car's numbers
+        return scen.for_vehicle(self.vehicle)
 
     def _check_sweep(self, i: int, sw: Sweep, file: str) -> None:
         """Check one sweep against the resolved vehicle, scenarios and gain files.
@@ -492,11 +496,17 @@ class Campaign(SpecDocument):
     def _check_operating_points(self, sw: Sweep, pre: str, file: str) -> None:
         """Each operating point against each scenario of the sweep.
 
-        A plan's scenario keeps its own condition; a gear table keeps its gears; with a closed clutch
-        the engine speed (rad/s) of gear and speed must lie between idle and the maximum speed; an
-        initial speed needs a closed clutch.
+        Every gear is one of the vehicle's (-1, 0, 1..N: a gear beyond its top gear is an error); a plan's
+        scenario keeps its own condition; a gear table keeps its gears; with a closed clutch the engine
+        speed (rad/s) of gear and speed must lie between idle and the maximum speed; an initial speed
+        needs a closed clutch.
         """
         veh = self.vehicle
+        if sw.points is not None:      # every gear a gear of the vehicle (-1, 0, 1..N)
+            for j, (g, _) in enumerate(sw.points):
+                check_gear(g, veh, file, f"{pre}.points[{j}]")
+        for j, g in enumerate(sw.gears or ()):
+            check_gear(g, veh, file, f"{pre}.gears[{j}]")
         for name in sw.scenarios:
             scen = self._scenario_specs[name]
             gear_table = isinstance(scen.inputs.gear, InputTable)
@@ -547,25 +557,25 @@ class Campaign(SpecDocument):
 # --------------------------------------------------------------------------
 
 
-def _scenario_from_file(name: str, key: str, file: str, base: Path, root: Path | None) -> Scenario:
+def _scenario_from_file(name: str, key: str, file: str, base: Path, roots: Sequence[Path]) -> Scenario:
     """``file = NAME``: a scenario file path, or a bare name in specs/scenarios/."""
-    p = find_file(name, base, root)
+    p = find_file(name, base, roots)
     if p is None:
         try:
             p = scenario_path(name)
         except SpecError:
-            where, fix = not_found(name, base, root, "scenario", Path("specs") / "scenarios")
+            where, fix = not_found(name, base, roots, "scenario", SCENARIOS_REL)
             raise spec_error(file, f"{key}.file", f"no such scenario file or scenario name; {where}", name,
                              fix) from None
     data = read_toml(p)
     return Scenario.from_dict(data, source=p)
 
 
-def _scenario_from_plan(name: str, key: str, file: str, base: Path, root: Path | None,
+def _scenario_from_plan(name: str, key: str, file: str, base: Path, roots: Sequence[Path],
                         veh: Vehicle) -> tuple[Scenario, dict]:
     """``plan = FILE``: the replay scenario of a shift / launch gain file, and its plan record
     ``{"path", "kind", "name", "t_start"}`` (``t_start`` in s)."""
-    g = load_gain_file(name, base, root, file, f"{key}.plan", veh)
+    g = load_gain_file(name, base, roots, file, f"{key}.plan", veh)
     if g.get("kind") not in PLAN_KINDS:
         what = g.get("kind") or "plain state-space"
         raise spec_error(file, f"{key}.plan", f"is a {what} gain file, not a plan", name,

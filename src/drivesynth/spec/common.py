@@ -39,7 +39,6 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from drivesynth.base.errors import SpecError
 from drivesynth.spec.messages import (
     NOTHING,
     TAG_PREFIX,
@@ -397,47 +396,6 @@ def closest(name: str, folder: str | os.PathLike[str], suffix: str = ".toml", *,
     return f"did you mean {close[0] if stems else files[close[0]].name}? "
 
 
-def missing_named_file(name: str, kind: str, folder: Path | None, rel: Path) -> SpecError:
-    """The error for a path or bare name that names no file: where it was looked for, what is there, the fix.
-
-    Parameters
-    ----------
-    name : str
-        The path or bare name as given (e.g. ``"tip_in_2n"``, ``"runs/x.toml"``, a folder).
-    kind : str
-        What it should name, e.g. ``"scenario"``, ``"campaign"``.
-    folder : Path or None
-        The repository folder bare names are looked up in (None: the repository cannot be located).
-    rel : Path
-        That folder relative to the repository, for the message when it cannot be located.
-
-    Returns
-    -------
-    SpecError
-        To be raised: ``<name>: (file): no such <kind> file or <kind> name (got looked for ...); fix: ...``,
-        naming the folder of the names and what it holds (or that it is empty or missing).
-    """
-    p = Path(name)
-    bare = "/" not in name and os.sep not in name
-    stem = name[:-5] if name.endswith(".toml") else name
-    looked = [str(p.absolute())]
-    if bare and folder is not None:
-        looked.append(str(folder / f"{stem}.toml"))
-    names = (listing(folder, stems=True) if folder is not None
-             else f"the repository holding {rel} cannot be located; set DRIVESYNTH_ROOT")
-    if p.is_dir():
-        what = f"is a folder, not a {kind} file"
-        fix = f"give one of its .toml files ({listing(p)}) or a {kind} name ({names})"
-    elif bare:
-        what = f"no such {kind} file or {kind} name"
-        hint = closest(stem, folder, stems=True) if folder is not None else ""
-        fix = f"{hint}give a {kind} name ({names}) or the path of a {kind} .toml file"
-    else:
-        what = f"no such {kind} file or {kind} name"
-        fix = f"{closest(p.name, p.parent)}check the path ({listing(p.parent)}), or give a {kind} name ({names})"
-    return spec_error(name, "(file)", f"{what}; looked for {' and '.join(looked)}", name, fix)
-
-
 def read_text(path: str | os.PathLike[str], what: str = "spec") -> str:
     """Read a UTF-8 text file, without a leading byte order mark.
 
@@ -528,59 +486,7 @@ def read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
         ) from None
 
 
-# --------------------------------------------------------------------------
-# Repository layout
-# --------------------------------------------------------------------------
-
 DEFAULT_VEHICLE_REL = Path("specs") / "vehicles" / "default.toml"
-SCENARIOS_REL = Path("specs") / "scenarios"
-
-
-def repo_root() -> Path | None:
-    """The repository root.
-
-    Returns
-    -------
-    Path or None
-        The first parent of this file holding specs/vehicles/default.toml, else ``$DRIVESYNTH_ROOT``
-        if it holds it, else None.
-    """
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / DEFAULT_VEHICLE_REL).is_file():
-            return parent
-    env = os.environ.get("DRIVESYNTH_ROOT")
-    if env and (Path(env) / DEFAULT_VEHICLE_REL).is_file():
-        return Path(env)
-    return None
-
-
-def require_root(what: str) -> Path:
-    """The repository root, or a SpecError saying it cannot be found.
-
-    Parameters
-    ----------
-    what : str
-        What the root is needed for, for the message (e.g. ``"specs/vehicles/default.toml"``).
-
-    Returns
-    -------
-    Path
-        The repository root (see :func:`repo_root`).
-
-    Raises
-    ------
-    SpecError
-        If there is none; the fix is to set ``DRIVESYNTH_ROOT``.
-    """
-    root = repo_root()
-    if root is None:
-        raise spec_error(
-            str(DEFAULT_VEHICLE_REL), "(file)", f"cannot locate the repository to find {what}",
-            _Raw(str(Path(__file__).resolve())),
-            "set DRIVESYNTH_ROOT to the drivesynth repository directory (the one holding specs/)",
-        )
-    return root
 
 
 def apply_dotted(
@@ -659,7 +565,6 @@ __all__ = [
     "toml_value",
     "DEFAULT_VEHICLE_REL",
     "NOTHING",
-    "SCENARIOS_REL",
     "TAG_PREFIX",
     "Bool",
     "Int",
@@ -677,13 +582,10 @@ __all__ = [
     "forbid_unknown",
     "list_check",
     "listing",
-    "missing_named_file",
     "problem",
     "read_text",
     "read_toml",
-    "repo_root",
     "require_order",
-    "require_root",
     "require_same_length",
     "spec_error",
     "validate_model",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -29,14 +30,16 @@ from drivesynth.spec.common import (
     read_text,
     spec_error,
 )
+from drivesynth.spec.gain_entries import check_design_entries, check_ref_names, entry_path
+from drivesynth.spec.gears import n_slots
 from drivesynth.spec.names import find_file, not_found
 from drivesynth.spec.plan import GAINS_FORMAT
+from drivesynth.spec.relative import OfFullLoad, Relative, RelativeAware, has_relative, relative, resolve
 from drivesynth.spec.vehicle import Vehicle
 
 __all__ = [
     "CONTROLLER_KINDS",
     "GAIN_FILE_KEYS",
-    "N_GEARS",
     "PLAN_FILE_KEYS",
     "PLAN_KINDS",
     "ControllerSpec",
@@ -46,11 +49,11 @@ __all__ = [
     "check_gain_content",
     "check_gain_file",
     "load_gain_file",
+    "resolve_damper",
 ]
 
 CONTROLLER_KINDS = ("open_loop", "damper", "gain_file")
 GAIN_FILE_KEYS = ("A", "B", "C", "D", "dt")
-N_GEARS = 7  # a gear-scheduled gain file stacks one matrix per gear -1..5
 #: Gain-file kinds that carry a plan (a schedule of their own): a campaign replays them with ``plan =``.
 PLAN_KINDS = ("shift", "launch")
 #: What a plan's controller needs besides every design's keys: the engine-speed hold and the tracking law's
@@ -69,24 +72,36 @@ def _damper_gain(v):
     num = lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)
     if num(v) or (isinstance(v, list) and all(num(x) for x in v)):
         return [float(x) for x in v] if isinstance(v, list) else float(v)
-    raise problem("must be a number or a list of five numbers", "give gain = K or gain = [K1, K2, K3, K4, K5] "
-                  "(N m s/rad, one per forward gear)", got=v)
+    raise problem("must be a number or a list of numbers", "give gain = K or gain = [K1, K2, ...] "
+                  "(N m s/rad, one per forward gear of the vehicle)", got=v)
 
 
-class Damper(SpecModel):
-    """``{ kind = "damper", gain = K }``: T_e = T_demand - K (omega_e - r omega_vehicle), 100 Hz."""
+class Damper(RelativeAware):
+    """``{ kind = "damper", gain = K }``: T_e = T_demand - K (omega_e - r omega_vehicle), 100 Hz.
+
+    The torque limits are N m or fractions of the peak of the engine's full-load curve
+    (``{ of_full_load = f }``, :mod:`drivesynth.spec.relative`); the upper one is by default the peak
+    itself, ``{ of_full_load = 1.0 }``.  :func:`resolve_damper` turns them into N m for the campaign's car.
+    """
 
     kind: Literal["damper"] = Field(description='the controller kind "damper"')
     gain: Annotated[Num | list[Num], BeforeValidator(_damper_gain)] = Field(
-        description="the damper gain K in N m s/rad (any sign; negative destabilises), or five, one per gear 1..5")
-    u_min: Num = Field(default=-60.0, description="the lower limit of the commanded engine torque in N m")
-    u_max: Num = Field(default=145.0, description="the upper limit of the commanded engine torque in N m")
+        description="the damper gain K in N m s/rad (any sign; negative destabilises), or a list of them, one per "
+                    "forward gear 1..N of the campaign's vehicle")
+    u_min: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        default=-60.0, description="the lower limit of the commanded engine torque in N m, or { of_full_load = f }")
+    u_max: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        default=OfFullLoad(of_full_load=1.0),
+        description="the upper limit of the commanded engine torque in N m, or { of_full_load = f } (f times the "
+                    "peak of the engine's full-load curve; default the peak, f = 1.0)")
 
     @model_validator(mode="after")
     def _cross(self) -> Damper:
-        if isinstance(self.gain, list) and len(self.gain) != 5:
-            raise problem(f"lists {len(self.gain)} gains", "give one gain, or five: one per forward gear 1..5",
+        if isinstance(self.gain, list) and not self.gain:    # its length is checked against the vehicle
+            raise problem("lists no gains", "give one gain, or one per forward gear of the campaign's vehicle",
                           got=self.gain, key="gain")
+        if has_relative(self):
+            return self       # the limits are compared once resolved (resolve_damper)
         if not self.u_min < self.u_max:
             raise problem(f"must be < u_max = {fmt_value(self.u_max)}",
                           "give the torque limits with u_min < u_max (N m)", got=self.u_min, key="u_min")
@@ -98,6 +113,39 @@ class GainFile(SpecModel):
 
     kind: Literal["gain_file"] = Field(description='the controller kind "gain_file"')
     file: Str = Field(description="the path of the gain file (.json), relative to the campaign or the repository")
+
+
+def resolve_damper(damper: Damper, vehicle: Vehicle, file: str, key: str) -> Damper:
+    """A damper with its torque limits in N m on ``vehicle`` (:func:`drivesynth.spec.relative.resolve`).
+
+    Parameters
+    ----------
+    damper : Damper
+        The damper as validated (limits in N m or ``{ of_full_load = f }``).
+    vehicle : Vehicle
+        The campaign's vehicle.
+    file, key : str
+        The campaign file and the damper's dotted key (``controllers.NAME``), for the message.
+
+    Returns
+    -------
+    Damper
+        ``damper`` itself when both limits are in N m, else a damper with both in N m.
+
+    Raises
+    ------
+    SpecError
+        If the resolved limits are not u_min < u_max.
+    """
+    if not has_relative(damper):
+        return damper
+    lo = damper.u_min.value(vehicle) if isinstance(damper.u_min, Relative) else damper.u_min
+    hi = damper.u_max.value(vehicle) if isinstance(damper.u_max, Relative) else damper.u_max
+    if not lo < hi:
+        raise spec_error(file, f"{key}.u_min", f"is {fmt_value(lo)} N m on vehicle {vehicle.meta.name}, not below "
+                         f"u_max = {fmt_value(hi)} N m", damper.u_min,
+                         "give the torque limits with u_min < u_max (N m or fractions of the full-load peak)")
+    return resolve(damper, vehicle, file=f"{file}: {key}")
 
 
 _KIND_MODELS: dict[str, type[SpecModel]] = {"open_loop": OpenLoop, "damper": Damper, "gain_file": GainFile}
@@ -140,7 +188,7 @@ ControllerSpec = Annotated[
 ]
 
 
-def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str, vehicle: Vehicle) -> dict:
+def load_gain_file(name: str, base: Path, roots: Sequence[Path], file: str, key: str, vehicle: Vehicle) -> dict:
     """A gain file, in one of two forms.
 
     * The synthesis gain files (``drivesynth.synth.gains``, ``"format":
@@ -149,7 +197,8 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
       controller is built by ``drivesynth.synth.gains.load_controller`` when a
       case runs.
     * A plain discrete state-space law (no ``format`` key): ``A, B, C, D``
-      (lists of rows, or stacks of 7 for a gear-scheduled law; inputs v =
+      (lists of rows, or stacks of N + 2, one per gear slot -1, 0, 1..N of the vehicle, for a gear-scheduled
+      law; inputs v =
       [omega_e, omega_vehicle, T_e_demand]), ``dt`` in s and optionally ``E``,
       ``u_min``, ``u_max``, ``x0``, ``name``, ``ref_names``; extra keys are kept.
 
@@ -158,9 +207,9 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
     name : str
         The gain-file path as written in the campaign.
     base : Path
-        The folder of the campaign file (``name`` is looked up there, then in the repository).
-    root : Path or None
-        The repository root.
+        The folder of the campaign file (``name`` is looked up there, then under each search root).
+    roots : sequence of Path
+        The search roots (the project, then the defaults shipped with drivesynth).
     file : str
         The campaign file, for the error messages.
     key : str
@@ -179,9 +228,9 @@ def load_gain_file(name: str, base: Path, root: Path | None, file: str, key: str
         If the file is missing, not a JSON object, of another format or vehicle, or inconsistent (torque
         limits, start state, matrix shapes, a non-finite number); one line naming the file and the entry.
     """
-    p = find_file(name, base, root)
+    p = find_file(name, base, roots)
     if p is None:
-        where, fix = not_found(name, base, root, "gain", suffix=".json")
+        where, fix = not_found(name, base, roots, "gain", suffix=".json")
         raise spec_error(file, key, f"gain file not found; {where}", name,
                          f'{fix}; or give "open_loop" or an inline {{ kind = "damper", gain = K }}')
     data = _read_json(p, file, key, name)
@@ -258,6 +307,9 @@ def check_gain_content(data: dict, p: Path, vehicle: Vehicle | None, file: str, 
     """
     if "format" in data:
         _check_design_gains(data, p, file, key, name, vehicle)
+        fix = f"re-run the design (drivesynth design {data['kind']})" if isinstance(data["kind"], str) else \
+            "re-run the design"
+        check_design_entries(data, lambda path, what: _gain_error(name, f"{entry_path(path)} {what}", fix, file, key))
         _check_design_numbers(data, name, file, key)
         _check_plain_limits(data, name, file, key, design=True)
         try:
@@ -270,8 +322,12 @@ def check_gain_content(data: dict, p: Path, vehicle: Vehicle | None, file: str, 
             raise spec_error(file, key, f"gain file {p} lacks {', '.join(missing)}", name,
                              "give the discrete state-space matrices A, B, C, D and the sample time dt, "
                              f'or a design\'s gain file ("format": "{GAINS_FORMAT}")')
+        if "ref_names" in data:
+            check_ref_names(data["ref_names"], ("ref_names",), lambda path, what: _gain_error(
+                name, f"{entry_path(path)} {what}", "name only the signals T_e_demand, t_engine or one, each once",
+                file, key))
         try:
-            _check_state_space(data)
+            _check_state_space(data, vehicle)
         except (ValueError, TypeError) as exc:
             raise spec_error(file, key, f"gain file {p} has inconsistent matrices ({exc})", name,
                              "A is n x n, B n x 3, C 1 x n, D 1 x 3 (inputs omega_e, omega_vehicle, T_e demand), "
@@ -300,24 +356,31 @@ def _check_design_gains(data: dict, p: Path, file: str, key: str, name: str, veh
                          "it was designed for (the sweeps vary the plant around it)")
 
 
-def _check_state_space(data: dict) -> None:
+def _check_state_space(data: dict, vehicle: Vehicle | None = None) -> None:
     """Shapes and values of a discrete state-space controller (numpy only: the spec layer runs nothing).
 
-    Each matrix is one matrix for every gear or a stack of 7, one per gear -1..5
-    (a gear-scheduled controller); v = [omega_e, omega_vehicle, references...]
-    with the references named by ``ref_names`` (default one: the T_e demand).
+    Each matrix is one matrix for every gear or a stack of N + 2, one per gear slot -1, 0, 1..N of the
+    vehicle (a gear-scheduled controller; without a vehicle any stack of at least 3 slots); v =
+    [omega_e, omega_vehicle, references...] with the references named by ``ref_names`` (default one: the
+    T_e demand).
     """
     nv = 2 + len(data.get("ref_names", ("T_e_demand",)))
     A = np.asarray(data["A"], float)
     n = A.shape[-1] if A.size else 0
+    slots = n_slots(vehicle.n_gears) if vehicle is not None else None
 
     def fit(key, shape):
         M = np.asarray(data[key], float)
         if M.size == 0 and 0 in shape:
             return M
-        if M.shape == (N_GEARS,) + shape or M.size == int(np.prod(shape)):
-            return M.reshape((-1,) + shape) if M.ndim > len(shape) else M.reshape(shape)
-        raise ValueError(f"{key} has shape {list(M.shape)}, expected {list(shape)} or {[N_GEARS, *shape]}")
+        stacked = M.ndim == len(shape) + 1 and M.shape[1:] == shape
+        if stacked and (M.shape[0] == slots if slots is not None else M.shape[0] >= 3):
+            return M
+        if M.size == int(np.prod(shape)):
+            return M.reshape(shape)
+        stack = [slots if slots is not None else "N + 2", *shape]
+        raise ValueError(f"{key} has shape {list(M.shape)}, expected {list(shape)} or {stack} (one per gear slot "
+                         f"-1, 0, 1..N{'' if vehicle is None else f' = {vehicle.n_gears}'})")
 
     mats = [fit("A", (n, n)), fit("B", (n, nv)), fit("C", (1, n)), fit("D", (1, nv))]
     if "E" in data:

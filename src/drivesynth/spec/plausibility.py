@@ -120,7 +120,7 @@ def shuffle_frequencies(vehicle: Vehicle) -> dict[int, tuple[float, str]]:
     Returns
     -------
     dict
-        Gear (-1, 1..5) -> (f_n in Hz, the field of the softest spring in that gear: the largest share
+        Gear (-1, 1..N) -> (f_n in Hz, the field of the softest spring in that gear: the largest share
         of the driveline's series compliance).
     """
     sa, ti, gb, e, c, w, bo = (vehicle.semi_axle, vehicle.tire, vehicle.gearbox, vehicle.engine, vehicle.clutch,
@@ -130,7 +130,7 @@ def shuffle_frequencies(vehicle: Vehicle) -> dict[int, tuple[float, str]]:
     J_1 = e.J_e + c.J_clutch + gb.J_p                                       # eq. 32
     J_v = bo.M_v * ti.R_eff**2 + w.J_w + gb.J_d + gb.J_s * gb.tau_diff**2   # eq. 40
     out = {}
-    for g in (-1, 1, 2, 3, 4, 5):
+    for g in (-1, *vehicle.forward_gears):
         r = vehicle.gear_ratio(g) * gb.tau_diff
         compliance = {"tire.k_lin": 1.0 / ti.k_lin, "semi_axle.k_l": 1.0 / k_sma,           # eqs. 37-38
                       "gearbox.k_p": 1.0 / (r * r * gb.k_p), "clutch_springs.stiffness": 1.0 / (r * r * K_clutch)}
@@ -158,7 +158,7 @@ def _clutch(vehicle: Vehicle) -> list[SpecWarning]:
 
 
 def _gear_name(gear: int) -> str:
-    """A gear as the driver names it: R, 1..5."""
+    """A gear as the driver names it: R, 1..N."""
     return "R" if gear < 0 else str(gear)
 
 

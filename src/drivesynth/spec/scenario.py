@@ -4,19 +4,25 @@ The inputs are the exogenous inputs of the paper's model H_M (Fig. 5): engine
 torque T_e, clutch pressure P_clutch, gear lever position, road slope, brake
 torque T_brake and engine temperature t_engine. Each is a constant or a time
 table ``{t = [...], value = [...], interp = "linear" | "step"}``.
+
+The clutch pressure, the engine torque and the initial engine speed may be stated relative to the
+vehicle (:mod:`drivesynth.spec.relative`): ``P_clutch = { of_P_max = 1.0 }``, a table
+``{ t = [...], of_P_max = [...] }``, ``T_e = { of_full_load = 0.5 }``, ``omega_e = { of_idle = 1.0 }``.
+:meth:`Scenario.for_vehicle` resolves them against the vehicle simulated and checks the initial state
+against that vehicle's envelope; every consumer of the inputs sees SI numbers.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
+from drivesynth.base.errors import InputError
 from drivesynth.spec.common import (
-    SCENARIOS_REL,
     Int,
     NonNeg,
     Num,
@@ -27,13 +33,25 @@ from drivesynth.spec.common import (
     _Raw,
     fmt_value,
     list_check,
-    missing_named_file,
     problem,
     read_toml,
-    repo_root,
     require_order,
     require_same_length,
     spec_error,
+)
+from drivesynth.spec.gears import check_gear, check_gears
+from drivesynth.spec.names import SCENARIOS_REL, find_named, missing_named_file
+from drivesynth.spec.project import search_roots
+from drivesynth.spec.relative import (
+    PREFIX,
+    OfFullLoad,
+    OfIdle,
+    OfPMax,
+    Relative,
+    RelativeAware,
+    has_relative,
+    relative,
+    resolve,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -44,7 +62,8 @@ RATIO_RTOL = 1e-9
 
 INPUT_NAMES = ("T_e", "t_engine", "T_brake", "slope", "P_clutch", "gear")
 
-GearInt = Annotated[Int, Field(ge=-1, le=5)]
+#: A gear: -1 (reverse), 0 (neutral) or a forward gear; the vehicle's top gear bounds it (:meth:`Scenario.apply_to`).
+GearInt = Annotated[Int, Field(ge=-1)]
 SlopeNum = Annotated[Num, Field(ge=-30, le=30)]
 TempNum = Annotated[Num, Field(ge=-40, le=150)]
 
@@ -93,15 +112,16 @@ class ScenarioMeta(SpecModel):
         return self
 
 
-class Initial(SpecModel):
+class Initial(RelativeAware):
     """[initial]"""
 
-    gear: GearInt = Field(description="the initial gear (-1 reverse, 0 neutral, 1..5)")
+    gear: GearInt = Field(description="the initial gear (-1 reverse, 0 neutral, 1..N: a forward gear of the vehicle)")
     speed_kmh: Num = Field(description="the initial vehicle speed in km/h")
     clutch: Literal["open", "slip", "close"] = Field(description="the initial clutch state")
-    omega_e: NonNeg | None = Field(
+    omega_e: relative(NonNeg, OfIdle) | None = Field(  # type: ignore[valid-type]
         default=None,
-        description="the initial engine speed in rad/s (required unless the clutch is closed with a gear engaged)",
+        description="the initial engine speed in rad/s or { of_idle = f } (required unless the clutch is closed "
+                    "with a gear engaged)",
     )
 
     @model_validator(mode="after")
@@ -110,7 +130,8 @@ class Initial(SpecModel):
             why = f'clutch = "{self.clutch}"' if self.clutch != "close" else "gear = 0 (neutral)"
             raise problem(
                 f"missing key: required with {why}, the engine speed does not follow from the vehicle speed",
-                "add omega_e = <initial engine speed in rad/s> to [initial] (idle is 73.41 rad/s)",
+                "add omega_e = <initial engine speed in rad/s> to [initial], e.g. omega_e = { of_idle = 1.0 } "
+                "(the vehicle's idle speed)",
                 got=_Raw("nothing"), key="omega_e",
             )
         return self
@@ -167,37 +188,82 @@ class TEngineTable(InputTable):
     value: tuple[TempNum, ...] = Field(description="the engine temperature values in degC (-40 to 150)")
 
 
-class GearTable(InputTable):
-    """A table of the gear lever position (-1..5), held between breakpoints."""
+class RelativeTable(InputTable):
+    """A time table whose values are fractions of a vehicle number (``RELATIVE_KEY`` in place of ``value``)."""
 
-    value: tuple[GearInt, ...] = Field(description="the gear lever positions (integers -1..5)")
+    RELATIVE_KEY: ClassVar[str] = ""
+
+    @model_validator(mode="after")
+    def _same_len(self) -> RelativeTable:
+        require_same_length(self, self.RELATIVE_KEY, "t", "give one fraction per time in t")
+        return self
+
+    @property
+    def fractions(self) -> tuple[float, ...]:
+        """The fractions, one per time in t."""
+        return tuple(getattr(self, self.RELATIVE_KEY))
+
+
+class PClutchRelTable(RelativeTable):
+    """A table of the clutch pressure as fractions of the vehicle's clutch.P_max."""
+
+    RELATIVE_KEY: ClassVar[str] = "of_P_max"
+    of_P_max: tuple[NonNeg, ...] = Field(description="the clutch pressure values as fractions of clutch.P_max (>= 0)")
+
+
+class TeRelTable(RelativeTable):
+    """A table of the engine torque as fractions of the peak of the vehicle's full-load curve."""
+
+    RELATIVE_KEY: ClassVar[str] = "of_full_load"
+    of_full_load: tuple[Num, ...] = Field(
+        description="the engine torque values as fractions of the peak of engine.full_load_torque")
+
+
+class GearTable(InputTable):
+    """A table of the gear lever position (-1, 0, 1..N), held between breakpoints."""
+
+    value: tuple[GearInt, ...] = Field(description="the gear lever positions (integers -1, 0 or 1..N of the vehicle)")
     interp: Literal["step"] = Field(
         default="step", description='the interpolation; gear changes are discrete, only "step" is allowed'
     )
 
 
-def _is_table(v: Any) -> str:
-    """The discriminator tag of an input: ``"<table>"`` or ``"<number>"``."""
-    return "<table>" if isinstance(v, (dict, InputTable)) else "<number>"
+def _input_tag(v: Any) -> str:
+    """The discriminator tag of an input: ``"<number>"``, ``"<table>"``, ``"<relative>"`` or ``"<relative table>"``."""
+    if isinstance(v, RelativeTable):
+        return "<relative table>"
+    if isinstance(v, InputTable):
+        return "<table>"
+    if isinstance(v, Relative):
+        return "<relative>"
+    if isinstance(v, dict):
+        if any(str(k).startswith(PREFIX) for k in v):
+            return "<relative table>" if "t" in v else "<relative>"
+        return "<table>"
+    return "<number>"
 
 
-def _signal(number_type: Any, table: type[InputTable]) -> Any:
-    """The annotation of an input that is a constant of ``number_type`` or a ``table``."""
-    return Annotated[
-        Annotated[number_type, Tag("<number>")] | Annotated[table, Tag("<table>")],
-        Discriminator(_is_table),
-    ]
+def _signal(number_type: Any, table: type[InputTable], form: type[Relative] | None = None,
+            form_table: type[RelativeTable] | None = None) -> Any:
+    """The annotation of an input: a constant of ``number_type`` or a ``table``; with ``form`` also a fraction
+    of a vehicle number (``{ of_X = f }``) or a ``form_table`` of fractions."""
+    choices = Annotated[number_type, Tag("<number>")] | Annotated[table, Tag("<table>")]
+    if form is not None and form_table is not None:
+        choices = choices | Annotated[form, Tag("<relative>")] | Annotated[form_table, Tag("<relative table>")]
+    return Annotated[choices, Discriminator(_input_tag)]
 
 
-class Inputs(SpecModel):
-    """[inputs]: every exogenous input, a constant or a table."""
+class Inputs(RelativeAware):
+    """[inputs]: every exogenous input, a constant or a table (P_clutch and T_e also relative to the vehicle)."""
 
-    T_e: _signal(Num, TeTable) = Field(description="the engine torque T_e in N m")  # type: ignore[valid-type]
-    P_clutch: _signal(NonNeg, PClutchTable) = Field(  # type: ignore[valid-type]
-        description="the clutch pressure P_clutch in Pa (>= 0)"
+    T_e: _signal(Num, TeTable, OfFullLoad, TeRelTable) = Field(  # type: ignore[valid-type]
+        description="the engine torque T_e in N m, or { of_full_load = f } (f times the peak of the full-load curve)"
+    )
+    P_clutch: _signal(NonNeg, PClutchTable, OfPMax, PClutchRelTable) = Field(  # type: ignore[valid-type]
+        description="the clutch pressure P_clutch in Pa (>= 0), or { of_P_max = f } (f times clutch.P_max)"
     )
     gear: _signal(GearInt, GearTable) = Field(  # type: ignore[valid-type]
-        description="the gear lever position (-1 reverse, 0 neutral, 1..5)"
+        description="the gear lever position (-1 reverse, 0 neutral, 1..N of the vehicle)"
     )
     slope: _signal(SlopeNum, SlopeTable) = Field(  # type: ignore[valid-type]
         description="the road slope in percent (-30 to 30)"
@@ -247,6 +313,9 @@ def sample_signal(sig: float | int | InputTable, t: np.ndarray, tol: float = 0.0
         The input at ``t`` (float), in the unit of the input.
     """
     t = np.asarray(t, dtype=float)
+    if isinstance(sig, (Relative, RelativeTable)):
+        raise InputError(f"an input is stated relative to the vehicle ({sig.RELATIVE_KEY}); fix: resolve the "
+                         "scenario against the vehicle first (Scenario.for_vehicle(vehicle))")
     if not isinstance(sig, InputTable):
         return np.full(t.shape, sig, dtype=float)
     tt = np.asarray(sig.t, dtype=float)
@@ -381,11 +450,63 @@ class Scenario(SpecDocument):
         float
             The engine speed in rad/s.
         """
-        if self.initial.omega_e is not None:
-            return self.initial.omega_e
+        w0 = self.initial.omega_e
+        if isinstance(w0, Relative):
+            return w0.value(vehicle)
+        if w0 is not None:
+            return w0
         w = self.kinematic_omega_e(vehicle)
         assert w is not None  # guaranteed by Initial validation
         return w
+
+    # -- the vehicle: relative inputs, plant overrides, the initial state ----
+
+    @property
+    def relative_inputs(self) -> bool:
+        """Whether an input or the initial engine speed is stated relative to the vehicle (not yet resolved)."""
+        return has_relative(self.inputs) or isinstance(self.initial.omega_e, Relative)
+
+    def resolved(self, vehicle: Vehicle) -> Scenario:
+        """This scenario with its relative inputs resolved against ``vehicle`` as given (no overrides, no checks).
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle simulated (its [plant] overrides already applied).
+
+        Returns
+        -------
+        Scenario
+            ``self`` when nothing is relative, else the scenario in SI numbers (same ``source``;
+            :func:`drivesynth.spec.relative.resolve`).
+        """
+        return resolve(self, vehicle) if self.relative_inputs else self
+
+    def for_vehicle(self, vehicle: Vehicle) -> Scenario:
+        """This scenario on ``vehicle``: relative inputs resolved, the initial state checked.
+
+        The fractions refer to ``vehicle`` with this scenario's [plant] overrides applied (the car the
+        scenario runs); a campaign's sweep draws vary the plant around it, not the inputs.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle (a campaign's, or the one ``simulate`` is given).
+
+        Returns
+        -------
+        Scenario
+            The scenario in SI numbers (``self`` when nothing is relative).
+
+        Raises
+        ------
+        SpecError
+            As :meth:`apply_to`.
+        """
+        veh = self._plant_vehicle(vehicle)
+        scen = self.resolved(veh)
+        scen._check_initial(veh)
+        return scen
 
     def apply_to(self, vehicle: Vehicle) -> Vehicle:
         """The vehicle with this scenario's [plant] overrides applied, after checking the initial state against it.
@@ -404,13 +525,45 @@ class Scenario(SpecDocument):
         ------
         SpecError
             If an override is invalid, or with a closed clutch the engine would turn backwards or
-            ``initial.omega_e`` differs by more than 1 % from the locked engine speed.
+            ``initial.omega_e`` differs by more than 1 % from the locked engine speed, or the initial state
+            is outside the vehicle's envelope (:meth:`_check_envelope`).
         """
-        veh = vehicle.model_copy_with(
+        veh = self._plant_vehicle(vehicle)
+        self.resolved(veh)._check_initial(veh)
+        return veh
+
+    def check_gears(self, vehicle: Vehicle) -> None:
+        """The initial gear and every gear lever position against the vehicle's gearbox (-1, 0, 1..N).
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle (N = its number of forward gears).
+
+        Raises
+        ------
+        SpecError
+            For a gear beyond the vehicle's top gear: one line naming the key, the vehicle's gear count and
+            the fix.
+        """
+        check_gear(self.initial.gear, vehicle, str(self.source), "initial.gear")
+        lever = self.inputs.gear
+        if isinstance(lever, InputTable):
+            check_gears(lever.value, vehicle, str(self.source), "inputs.gear.value")
+        else:
+            check_gear(lever, vehicle, str(self.source), "inputs.gear")
+
+    def _plant_vehicle(self, vehicle: Vehicle) -> Vehicle:
+        """``vehicle`` with the [plant] overrides applied."""
+        return vehicle.model_copy_with(
             dict(self.plant.overrides),
             label=f"{self.source} (plant.overrides on {vehicle.source})",
             key_prefix="plant.overrides.",
         )
+
+    def _check_initial(self, veh: Vehicle) -> None:
+        """The initial state against ``veh`` (this scenario resolved, ``veh`` with the overrides)."""
+        self.check_gears(veh)
         ini = self.initial
         if ini.clutch == "close" and ini.gear != 0:
             w_kin = self.kinematic_omega_e(veh)
@@ -431,7 +584,50 @@ class Scenario(SpecDocument):
                     ini.omega_e,
                     f"remove omega_e (it follows from the vehicle speed) or set it to {w_kin:.6g}",
                 )
-        return veh
+        self._check_envelope(veh)
+
+    def _check_envelope(self, veh: Vehicle) -> None:
+        """The initial state inside what ``veh`` can do.
+
+        * the vehicle speed at most what the top gear reaches at engine.max_speed;
+        * the initial engine speed (given, or locked to the vehicle speed) at most engine.max_speed;
+        * while the engine delivers torque at the start (T_e > 0 at t = 0), the engine speed at least
+          engine.idle_speed: below idle a running engine stalls (an engine switched off, T_e = 0, may
+          start at rest).
+        """
+        ini, eng = self.initial, veh.engine
+        r_top = min(veh.gearbox.ratios) * veh.gearbox.tau_diff
+        v_top = eng.max_speed / r_top * veh.tire.R_eff * 3.6
+        if abs(ini.speed_kmh) > v_top:
+            raise spec_error(
+                self.source, "initial.speed_kmh",
+                f"is above what the vehicle reaches in top gear at engine.max_speed ({v_top:.4g} km/h)",
+                ini.speed_kmh, f"give a speed of at most {v_top:.4g} km/h in magnitude",
+            )
+        locked = ini.clutch == "close" and ini.gear != 0
+        w0 = self.initial_omega_e(veh)
+        if locked:
+            key, got = "initial.speed_kmh", ini.speed_kmh
+            r = abs(veh.gear_ratio(ini.gear)) * veh.gearbox.tau_diff
+            at = f"in gear {ini.gear} with the clutch closed puts the engine at {w0:.4g} rad/s,"
+        else:
+            key, got, at = "initial.omega_e", ini.omega_e, "is"
+        if w0 > eng.max_speed:
+            fix = (f"give a speed of at most {eng.max_speed / r * veh.tire.R_eff * 3.6:.4g} km/h in gear {ini.gear}, "
+                   "or a higher gear" if locked else
+                   f"give an engine speed of at most engine.max_speed = {eng.max_speed:g} rad/s")
+            raise spec_error(self.source, key, f"{at} above engine.max_speed = {eng.max_speed:g} rad/s", got, fix)
+        te0 = float(sample_signal(self.inputs.T_e, np.zeros(1))[0])
+        if te0 > 0.0 and w0 < eng.idle_speed:
+            fix = (f"give a speed of at least {eng.idle_speed / r * veh.tire.R_eff * 3.6:.4g} km/h in gear "
+                   f"{ini.gear}, a lower gear, or start with the clutch open and omega_e = {{ of_idle = 1.0 }}"
+                   if locked else "start the engine at or above idle, e.g. omega_e = { of_idle = 1.0 } (or with "
+                   "T_e = 0 at t = 0: the engine switched off)")
+            raise spec_error(
+                self.source, key,
+                f"{at} below the vehicle's idle speed engine.idle_speed = {eng.idle_speed:g} rad/s while the "
+                f"engine delivers torque (T_e = {te0:g} N m at t = 0)", got, fix,
+            )
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
@@ -483,14 +679,11 @@ def scenario_path(name: str | os.PathLike[str]) -> Path:
     p = Path(name)
     if p.is_file():
         return p
-    root = repo_root()
     s = str(name)
-    if root is not None and os.sep not in s and "/" not in s:
-        stem = s[:-5] if s.endswith(".toml") else s
-        cand = root / SCENARIOS_REL / f"{stem}.toml"
-        if cand.is_file():
-            return cand
-    raise missing_named_file(s, "scenario", root / SCENARIOS_REL if root is not None else None, SCENARIOS_REL)
+    hit = find_named(s, SCENARIOS_REL, search_roots())
+    if hit is not None:
+        return hit
+    raise missing_named_file(s, "scenario", SCENARIOS_REL)
 
 
 __all__ = [
@@ -501,14 +694,17 @@ __all__ = [
     "Initial",
     "InputTable",
     "Inputs",
+    "PClutchRelTable",
     "PClutchTable",
     "Plant",
+    "RelativeTable",
     "Scenario",
     "ScenarioMeta",
     "SlopeNum",
     "SlopeTable",
     "TBrakeTable",
     "TEngineTable",
+    "TeRelTable",
     "TeTable",
     "TempNum",
     "load_scenario",

@@ -16,7 +16,6 @@ from typing import Annotated
 from pydantic import Field, model_validator
 
 from drivesynth.spec.common import (
-    DEFAULT_VEHICLE_REL,
     Int,
     NonNeg,
     Num,
@@ -31,10 +30,12 @@ from drivesynth.spec.common import (
     problem,
     read_toml,
     require_order,
-    require_root,
     require_same_length,
     spec_error,
 )
+from drivesynth.spec.gears import check_gear
+from drivesynth.spec.names import VEHICLES_REL, find_file, find_named, is_bare, missing_named_file
+from drivesynth.spec.project import MARKER, find_project, project_file, search_roots
 
 Temperature = Annotated[Num, Field(ge=-40, le=150)]
 
@@ -163,8 +164,8 @@ class Suspension(SpecModel):
 class Gearbox(SpecModel):
     """[gearbox]: eqs. (10)-(12)."""
 
-    ratios: Annotated[tuple[Pos, ...], list_check(n=5, decreasing=True)] = Field(
-        description="the 5 forward gear ratios (input/output speed), gear 1 first"
+    ratios: Annotated[tuple[Pos, ...], list_check(min_n=1, decreasing=True)] = Field(
+        description="the forward gear ratios (input/output speed), one per forward gear, gear 1 first"
     )
     reverse_ratio: Pos = Field(description="the reverse gear ratio as a positive number (the model applies the sign)")
     tau_diff: Pos = Field(description="the final drive ratio (input/output speed)")
@@ -281,23 +282,40 @@ class Vehicle(SpecDocument):
 
     # -- convenient derived values ----------------------------------------
 
+    @property
+    def n_gears(self) -> int:
+        """The number N of forward gears (``gearbox.ratios``); the gearbox has N + 2 states (R, N, 1..N)."""
+        return len(self.gearbox.ratios)
+
+    @property
+    def forward_gears(self) -> tuple[int, ...]:
+        """The forward gears 1..N."""
+        return tuple(range(1, self.n_gears + 1))
+
     def gear_ratio(self, gear: int) -> float:
         """The signed gearbox ratio of a gear.
 
         Parameters
         ----------
         gear : int
-            The gear, -1 (reverse), 0 (neutral) or 1..5.
+            The gear, -1 (reverse), 0 (neutral) or 1..N (:attr:`n_gears`).
 
         Returns
         -------
         float
             The ratio (input / output speed): negative in reverse, 0 in neutral.
+
+        Raises
+        ------
+        SpecError
+            For a gear the gearbox does not have (one line naming its gear count).
         """
         if gear == 0:
             return 0.0
         if gear == -1:
             return -self.gearbox.reverse_ratio
+        if not 1 <= gear <= self.n_gears:
+            check_gear(gear, self, str(self.source), "gear")
         return self.gearbox.ratios[gear - 1]
 
 
@@ -319,6 +337,7 @@ def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
     SpecError
         A one-line message naming the file and key of the first problem.
     """
+    path = vehicle_path(path)
     data = read_toml(path)
     if "engine" not in data and "scenario" in data:
         raise spec_error(
@@ -328,20 +347,59 @@ def load_vehicle(path: str | os.PathLike[str]) -> Vehicle:
     return Vehicle.from_dict(data, source=path)
 
 
-def default_vehicle_path() -> Path:
-    """The path of specs/vehicles/default.toml in the repository (or under $DRIVESYNTH_ROOT).
+def vehicle_path(name: str | os.PathLike[str]) -> Path:
+    """A vehicle spec file: an existing path as is, else a bare name as ``specs/vehicles/NAME.toml``.
+
+    Bare names are looked up in the project first, then in the vehicles shipped with drivesynth
+    (:mod:`drivesynth.spec.project`).
+
+    Parameters
+    ----------
+    name : str or path
+        A path, or a bare vehicle name such as ``"default"``.
 
     Returns
     -------
     Path
-        The default vehicle spec.
+        The file (a path that does not exist is returned as is: reading it gives the one-line error).
 
     Raises
     ------
     SpecError
-        If the repository cannot be found.
+        For a bare name that names no vehicle (the message lists the known names).
     """
-    return require_root("specs/vehicles/default.toml") / DEFAULT_VEHICLE_REL
+    p = Path(name)
+    if p.is_file() or not is_bare(str(name)):
+        return p
+    hit = find_named(str(name), VEHICLES_REL, search_roots())
+    if hit is None:
+        raise missing_named_file(str(name), "vehicle", VEHICLES_REL)
+    return hit
+
+
+def default_vehicle_path() -> Path:
+    """The project's vehicle (``vehicle`` in its drivesynth.toml), else the default car shipped with drivesynth.
+
+    Returns
+    -------
+    Path
+        The vehicle spec file.
+
+    Raises
+    ------
+    SpecError
+        If the project's marker names no vehicle file or name (one line naming the marker and the fix).
+    """
+    root = find_project()
+    name = project_file(root).project.vehicle
+    roots = search_roots()
+    hit = (find_file(name, root, roots) if root is not None else None) or find_named(name, VEHICLES_REL, roots)
+    if hit is None:
+        marker = (root / MARKER) if root is not None else Path(MARKER)
+        raise spec_error(str(marker), "project.vehicle", "no such vehicle file or name", name,
+                         "give a vehicle name (specs/vehicles/NAME.toml of the project or shipped with drivesynth) "
+                         "or the path of a vehicle spec relative to the project")
+    return hit
 
 
 __all__ = [
@@ -358,5 +416,6 @@ __all__ = [
     "Vehicle",
     "Wheel",
     "default_vehicle_path",
+    "vehicle_path",
     "load_vehicle",
 ]

@@ -11,8 +11,9 @@ Arrays (G = number of designed gears, in the order of ``<P>_GEARS``):
 * ``<p>_kf_Phi[G][NX][NX]``, ``<p>_kf_Gamma[G][NX][NU]``, ``<p>_kf_C[G][NY][NX]``: the discrete
   estimator model x = (alpha_t, omega_e, omega_v, T_load); ``<p>_kf_M[G][NX][NY]`` the filter gain
   (x_f = x_p + M (y - C x_p)), ``<p>_kf_L`` = Phi M the predictor gain;
-* ``<p>_ctrl_A[7][NC][NC]``, ``_B[7][NC][NV]``, ``_C[7][1][NC]``, ``_D[7][1][NV]``, ``_E[7][NC]``:
-  the whole law for gears -1..5 (index gear + 1), v = (omega_e, omega_v, T_e_demand, 1):
+* ``<p>_ctrl_A[S][NC][NC]``, ``_B[S][NC][NV]``, ``_C[S][1][NC]``, ``_D[S][1][NV]``, ``_E[S][NC]``
+  (S = ``<P>_N_SCHED`` = N + 2, the gear slots of the vehicle's N forward gears): the whole law for
+  gears -1, 0, 1..N (index gear + 1), v = (omega_e, omega_v, T_e_demand, 1):
   u = sat(C x + D v), x <- A x + B v + E u_applied.
 """
 
@@ -24,11 +25,11 @@ import numpy as np
 
 from drivesynth.synth.gains import write_text_file
 from drivesynth.synth.lqr.layout import (
-    CONTROLLER_GEARS,
     CONTROLLER_STATES,
     DESIGN_STATES,
     ESTIMATOR_STATES,
     INPUT_NAMES,
+    gains_slots,
 )
 
 
@@ -94,8 +95,9 @@ def lqr_header(content: dict) -> str:
     stack = {key: np.array([content["gears"][g][sec][key] for g in gears], float)
              for sec, keys in (("lqr", ("A", "B", "Q", "R", "K")), ("kalman", ("Phi", "Gamma", "C", "M", "L")))
              for key in keys}
+    slots = gains_slots(content)
     ctrl = {key: np.array([(content["gears"][str(g)]["controller"] if str(g) in content["gears"]
-                            else content["passthrough"])[key] for g in CONTROLLER_GEARS], float) for key in "ABCDE"}
+                            else content["passthrough"])[key] for g in slots], float) for key in "ABCDE"}
     v = content["vehicle"]
     lines = [
         f"/* {content['name']}.h: anti-shuffle LQR + Kalman filter gains per gear (drivesynth, kind lqr).",
@@ -108,7 +110,7 @@ def lqr_header(content: dict) -> str:
         f" * Kalman state x = ({', '.join(ESTIMATOR_STATES)}), y = (omega_e, omega_v);",
         " *   x_f = x_p + M (y - C x_p), x_p+ = Phi x_f + Gamma (u_applied - T_offset), L = Phi M.",
         f" * Whole law, state ({', '.join(CONTROLLER_STATES)}), v = ({', '.join(INPUT_NAMES)}),"
-        " index gear + 1 (gears -1..5):",
+        f" index gear + 1 (gears -1..{slots[-1]}):",
         " *   u = sat(C x + D v), x <- A x + B v + E u_applied.",
         " */",
         f"#ifndef {P}_H",
@@ -123,7 +125,7 @@ def lqr_header(content: dict) -> str:
         f"#define {P}_NU 1",
         f"#define {P}_NX {len(ESTIMATOR_STATES)}",
         f"#define {P}_NY 2",
-        f"#define {P}_N_SCHED {len(CONTROLLER_GEARS)}",
+        f"#define {P}_N_SCHED {len(slots)}",
         f"#define {P}_NC {len(CONTROLLER_STATES)}",
         f"#define {P}_NV {len(INPUT_NAMES)}",
         "",

@@ -17,13 +17,19 @@ from pathlib import Path
 from types import ModuleType
 
 from drivesynth.base.errors import InputError
+from drivesynth.base.io import output_files
 from drivesynth.spec import default_vehicle_path, load_vehicle
-from drivesynth.spec.common import read_toml, repo_root
+from drivesynth.spec.common import read_toml
+from drivesynth.spec.names import VEHICLES_REL, find_file, find_named
+from drivesynth.spec.project import defaults_root, portable, search_roots, write_root
+from drivesynth.spec.relative import resolve
+from drivesynth.synth.common.settings import SETTINGS_DIR, settings_file
 from drivesynth.synth.export import lqr_header
 from drivesynth.synth.gains import check_vehicle, dumps, read_gain_file, write_gain_file, write_text_file
 from drivesynth.synth.lqr import prime
 
-__all__ = ["KINDS", "Kind", "controller_for_run", "default_out", "ensure_designs", "get_kind", "load_controller",
+__all__ = ["GAINS_DIR", "KINDS", "Kind", "controller_for_run", "default_out", "design_recipe", "design_record",
+           "ensure_designs", "get_kind", "load_controller", "settings_path",
            "read_gain_file_kind", "run_design", "settings_kind", "stale_reason"]
 
 
@@ -36,6 +42,9 @@ class Kind:
     load_settings: str
     design: str
     controller: str = "controller_from_gains"
+    #: The version of the kind's design code, recorded in every gain file it writes: raise it whenever a
+    #: change of the design code changes what it writes, so that every gain file designed before is stale.
+    version: int = 1
 
     def load(self) -> ModuleType:
         """The implementing module (imported on first use); InputError if this installation lacks it."""
@@ -67,13 +76,26 @@ def get_kind(name: str) -> Kind:
     return KINDS[name]
 
 
-def _root() -> Path:
-    return repo_root() or Path.cwd()
+#: The folder of gain files, relative to a project (and to the defaults shipped with drivesynth).
+GAINS_DIR = Path("controllers") / "gains"
 
 
-def default_out(kind_name: str) -> Path:
-    """The shipped gain file of a kind: controllers/gains/<kind>_default.json of the project."""
-    return _root() / "controllers" / "gains" / f"{kind_name}_default.json"
+def default_out(kind_name: str, vehicle_name: str = "default") -> Path:
+    """Where a design writes without ``--out``: controllers/gains/<kind>_<vehicle>.json of the project.
+
+    Parameters
+    ----------
+    kind_name : str
+        The design kind, or the stem of the settings file it was designed from.
+    vehicle_name : str, optional
+        The vehicle's ``meta.name``: the file's name follows the car.
+
+    Returns
+    -------
+    Path
+        Under the project root (:func:`drivesynth.spec.project.write_root`), never the package.
+    """
+    return write_root() / GAINS_DIR / f"{kind_name}_{vehicle_name}.json"
 
 
 def _kind_functions(kind_name: str):
@@ -103,13 +125,39 @@ def _check_out(opt: str, path: Path, suffix: str, default: bool) -> None:
         raise InputError(f"{opt} {path}: folder {path.parent} does not exist; fix: create it first")
 
 
-def run_design(kind: str, vehicle=None, settings=None, out=None, header=None, *, write=True):
+def settings_path(kind: str, settings=None) -> Path:
+    """The settings file a design of ``kind`` reads: ``settings`` (a path or a bare name in controllers/settings/),
+    or the kind's default controllers/settings/<kind>.toml, in the project first, then in the shipped defaults."""
+    return settings_file(settings, SETTINGS_DIR / f"{kind}.toml")
+
+
+def design_record(kind: str, settings_p: Path) -> dict:
+    """The ``design`` entry of a gain file: the design code's version and the settings file it was designed from."""
+    return {"version": KINDS[kind].version, "settings_file": portable(settings_p)}
+
+
+def run_design(kind: str, vehicle=None, settings=None, out=None, header=None, *, write=True, more_files=None):
     """Design ``kind`` and write its files; returns (content, summary, written paths).
 
-    ``vehicle`` / ``settings`` / ``out`` / ``header``: paths or None for the defaults.
+    Everything is computed before anything is written; the gain file, the lqr's C header and the
+    ``more_files(content)`` (a list of ``(option, path, text)``, e.g. a plan's replay scenario) then replace
+    the previous files together or not at all (:func:`drivesynth.base.io.output_files`): an interrupted or
+    failed design leaves every previous file as it was.
+
+    ``vehicle`` / ``settings`` / ``out`` / ``header``: paths (or names) or None for the defaults: the
+    project's vehicle, the kind's settings file, ``controllers/gains/<settings>_<vehicle>.json`` of the project
+    (``<settings>`` is the kind for its default settings file: ``lqr_default.json`` for the default car).
+    The gain file records the vehicle's spec hash, the settings and where they came from, and the design
+    code's version (:func:`stale_reason`).
     """
     get_kind(kind)
-    out_p = Path(out) if out is not None else default_out(kind)
+    veh_p = Path(vehicle) if vehicle is not None else default_vehicle_path()
+    veh = load_vehicle(veh_p)
+    settings_p = settings_path(kind, settings)
+    if out is not None:
+        out_p = Path(out)
+    else:
+        out_p = default_out(kind if settings is None else settings_p.stem, veh.meta.name)
     _check_out("--out", out_p, ".json", out is None)
     head_p = None
     if kind == "lqr":
@@ -118,22 +166,28 @@ def run_design(kind: str, vehicle=None, settings=None, out=None, header=None, *,
     elif header is not None:
         raise InputError(f"--header: only the lqr design writes a C header (got kind {kind}); fix: drop --header")
     mod, load_settings, design = _kind_functions(kind)
-    veh = load_vehicle(vehicle if vehicle is not None else default_vehicle_path())
-    st = load_settings(settings)
-    content = design(veh, st)
+    st = load_settings(settings_p)
+    if hasattr(st, "check_vehicle"):      # per-gear settings against the vehicle's gears, naming the file
+        st.check_vehicle(veh, str(settings_p))
+    content = dict(design(veh, st))
+    content["design"] = design_record(kind, settings_p)
     text = dumps(content)                  # fails here (before writing) if the content is not storable
     norm = json.loads(text)
     htext = None
     if kind == "lqr":
         htext = lqr_header(norm)
     summary = mod.design_summary(norm) if hasattr(mod, "design_summary") else norm
+    more = list(more_files(norm)) if more_files is not None else []
     written = []
     if write:
-        write_gain_file(out_p, content)
-        written.append(out_p)
-        if head_p is not None:
-            write_text_file(head_p, htext)
-            written.append(head_p)
+        written = [out_p] + ([head_p] if head_p is not None else []) + [p for _, p, _ in more]
+        opts = ["--out"] + (["--header"] if head_p is not None else []) + [o for o, _, _ in more]
+        with output_files(written, opts) as st:      # all of them or none: else the previous files stay
+            write_gain_file(st[out_p], content)
+            if head_p is not None:
+                write_text_file(st[head_p], htext)
+            for _, p, t in more:
+                write_text_file(st[p], t)
     return norm, summary, written
 
 
@@ -156,8 +210,9 @@ def controller_for_run(path, veh, scen=None, plant=None):
 def stale_reason(path, veh=None, settings=None):
     """Why the gain file ``path`` is out of date, or None when up to date.
 
-    Up to date: designed for ``veh`` (default: the default vehicle; compared by spec hash) with
-    the settings that ``settings`` (default: its kind's default settings file) holds now.
+    Up to date: designed for ``veh`` (default: the project's vehicle; compared by spec hash) with the
+    settings that its settings file holds now (``settings``, else the file the gain file records, else its
+    kind's default settings file) by the version of the design code this drivesynth has.
     """
     data = read_gain_file(path)
     kind = data.get("kind")
@@ -165,49 +220,165 @@ def stale_reason(path, veh=None, settings=None):
         return None
     veh = veh if veh is not None else load_vehicle(default_vehicle_path())
     if data.get("vehicle", {}).get("spec_hash") != veh.spec_hash:
-        return f"designed for another vehicle spec (hash {str(data.get('vehicle', {}).get('spec_hash'))[:12]})"
+        return (f"designed for another vehicle spec ({data.get('vehicle', {}).get('name')!s}, hash "
+                f"{str(data.get('vehicle', {}).get('spec_hash'))[:12]}; the vehicle is {veh.meta.name}, hash "
+                f"{veh.spec_hash[:12]})")
+    record = data.get("design") if isinstance(data.get("design"), dict) else {}
+    version = record.get("version")
+    if version != KINDS[kind].version:
+        if version is None:
+            return f"designed before the {kind} design code recorded its version (this drivesynth has version " \
+                   f"{KINDS[kind].version})"
+        return f"designed by version {version} of the {kind} design code (this drivesynth has version " \
+               f"{KINDS[kind].version})"
+    if settings is None:
+        settings = _recorded_settings(record) or settings_path(kind)
     _, load_settings, _ = _kind_functions(kind)
-    now = load_settings(settings).model_dump(mode="json")
+    # the settings in SI numbers on veh: the gain file records what its design used (relative values resolved)
+    now = resolve(load_settings(settings), veh).model_dump(mode="json")
     if dumps({"s": now}) != dumps({"s": data.get("settings")}):
-        return "its design settings changed"
+        return f"its design settings changed ({portable(settings)} holds other values than it was designed with)"
     return None
 
 
-def ensure_designs(campaign_file, log=print):
-    """Redesign every default gain file that a campaign uses and that is out of date (the main job).
+def _recorded_settings(record: dict) -> Path | None:
+    """The settings file a gain file records (``design.settings_file``), found in the project or the defaults."""
+    name = record.get("settings_file")
+    if not isinstance(name, str):
+        return None
+    return find_file(name, write_root(), search_roots())
 
-    Redesigned (with the default vehicle): controllers/gains/<kind>_default.json from its kind's
-    default settings, and any controllers/gains/NAME.json that has a controllers/settings/NAME.toml
-    beside it (e.g. shift_3_4.json from shift_3_4.toml). Any other gain file is the user's and is
-    checked, not rewritten, by the campaign. The campaign's controllers and its ``plan =`` scenarios
-    are looked at. Returns the list of files written.
+
+def design_recipe(path: Path, vehicle_name: str) -> tuple[str, Path] | None:
+    """How the main job designs the gain file ``path`` again: its kind and settings file, or None.
+
+    The settings file is the one the file records (``design.settings_file``), else the first of
+    controllers/settings/NAME.toml, NAME without its ``_<vehicle>`` suffix, and ``<kind>.toml`` for a name
+    ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml; ``shift_3_4.json``,
+    ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the shipped defaults.
+    None: no such settings file (the file is the user's own, checked but never rewritten).
     """
+    kind = read_gain_file_kind(path) if path.exists() else None
+    if path.exists():
+        try:
+            rec = read_gain_file(path).get("design")
+        except InputError:
+            rec = None
+        hit = _recorded_settings(rec) if isinstance(rec, dict) else None
+        if hit is not None:
+            return (kind or settings_kind(hit), hit) if (kind or settings_kind(hit)) in KINDS else None
+    stem = path.stem
+    names = [stem]
+    if stem.endswith(f"_{vehicle_name}"):
+        names.append(stem[: -len(vehicle_name) - 1])
+    names += [k for k in KINDS if stem.startswith(f"{k}_")]
+    roots = search_roots()
+    for name in dict.fromkeys(names):
+        st = find_named(name, SETTINGS_DIR, roots)
+        if st is None:
+            continue
+        k = kind or settings_kind(st)
+        if k in KINDS:
+            return k, st
+    return None
+
+
+def _campaign_vehicle(doc: dict, base: Path):
+    """The vehicle file of a campaign's ``campaign.vehicle`` (None: the campaign's own check will say why)."""
+    v = doc.get("campaign", {}).get("vehicle", "default") if isinstance(doc.get("campaign"), dict) else "default"
+    if not isinstance(v, str):
+        return None
+    roots = search_roots()
+    return find_file(v, base, roots) or find_named(v, VEHICLES_REL, roots)
+
+
+def _write_target(found: Path | None, spec: str, base: Path) -> Path:
+    """Where a redesigned gain file goes: the file itself when it is the project's, else the project's copy.
+
+    A file found among the defaults shipped with drivesynth is never rewritten: its redesign goes to the
+    same relative path under the project, which the campaign then finds first.
+    """
+    if found is not None:
+        for shipped in (defaults_root().absolute(), defaults_root().resolve()):    # before and after its links
+            for f in (found.absolute(), found.resolve()):
+                if f.is_relative_to(shipped):
+                    return write_root() / f.relative_to(shipped)
+        return found
+    p = Path(spec)
+    return p if p.is_absolute() else write_root() / p
+
+
+def ensure_designs(campaign_file, log=print, *, design=True):
+    """Redesign every gain file of a campaign that is missing or out of date (the main job).
+
+    The campaign's controllers and its ``plan =`` scenarios are looked at. A gain file is redesigned when
+    :func:`design_recipe` knows how (its recorded settings file, or a settings file its name points to) and
+    it is missing or :func:`stale_reason` finds it out of date: designed for another vehicle spec than the
+    campaign's, with other settings, or by another version of the design code. Any other gain file is the
+    user's and is checked, not rewritten, by the campaign.
+
+    Parameters
+    ----------
+    campaign_file : path
+        The campaign.
+    log : callable, optional
+        Prints one line per redesign.
+    design : bool, optional
+        False (``verify --no-design``): raise instead of designing.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    InputError
+        With ``design=False``, for the first missing or stale file: one line naming it, the reason and the
+        command that designs it.
+    """
+    campaign_file = Path(campaign_file)
     doc = read_toml(campaign_file)
+    base = campaign_file.parent
+    vpath = _campaign_vehicle(doc, base)
+    if vpath is None:
+        return []
+    try:
+        veh = load_vehicle(vpath)
+    except InputError:
+        return []              # the campaign's own check names the problem
     refs = [(f"controller {n}", s) for n, s in doc.get("controllers", {}).items()]
     refs += [(f"scenario {n}", s.get("plan")) for n, s in doc.get("scenarios", {}).items() if isinstance(s, dict)]
+    roots = search_roots()
     written, done = [], set()
     for what, spec in refs:
         if not (isinstance(spec, str) and spec.endswith(".json")):
             continue
-        p = (Path(spec) if Path(spec).is_absolute() else _root() / spec).resolve()
-        if p in done:
+        found = find_file(spec, base, roots)
+        target = _write_target(found, spec, base)
+        key = (found or target).resolve()
+        if key in done:
             continue
-        done.add(p)
-        kind = next((k for k in KINDS if p == default_out(k).resolve()), None)
-        settings = None
-        if kind is None:
-            st = _root() / "controllers" / "settings" / f"{p.stem}.toml"
-            if p.parent != (_root() / "controllers" / "gains").resolve() or not st.exists():
-                continue
-            kind = read_gain_file_kind(p) if p.exists() else settings_kind(st)
-            if kind not in KINDS:
-                continue
-            settings = st
-        why = "missing" if not p.exists() else stale_reason(p, settings=settings)
+        done.add(key)
+        recipe = design_recipe(found or target, veh.meta.name)
+        if recipe is None:
+            continue
+        kind, st = recipe
+        try:
+            why = "missing" if found is None else stale_reason(found, veh, settings=st)
+        except InputError:
+            continue           # a malformed gain file or settings file: the campaign's check names it
         if why is None:
             continue
-        log(f"  {what}: {p.name} is {why}; designing it again ({kind})")
-        _, _, paths = run_design(kind, settings=settings, out=None if settings is None else p)
+        if not design:
+            state = why if why == "missing" else f"out of date: {why}"
+            raise InputError(
+                f"{spec}: gain file is {state}; fix: drivesynth design {kind} --vehicle {portable(vpath)} "
+                f"--settings {portable(st)} --out {portable(target)}, or run verify without --no-design")
+        log(f"  {what}: {Path(spec).name} is {why}; designing it again ({kind}, {portable(st)}, "
+            f"vehicle {veh.meta.name}) into {portable(target)}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        _, _, paths = run_design(kind, vehicle=vpath, settings=st, out=target)
         written.extend(paths)
     return written
 

@@ -4,8 +4,8 @@
   ISO 2631-1 weighting and the driveability indices of a trace;
 * :mod:`~drivesynth.verify.backlash`: backlash crossings from the event log
   and the once-per-torque-reversal property;
-* :mod:`~drivesynth.verify.cases`: campaign expansion (seeds, draws), one
-  case's run and row, replay;
+* :mod:`~drivesynth.verify.cases`: campaign expansion (seeds, draws);
+* :mod:`~drivesynth.verify.case_run`: one case's run and row, replay;
 * :mod:`~drivesynth.verify.sweep`: serial / process-pool / Dask execution;
 * :mod:`~drivesynth.verify.verdicts`: requirement verdicts and statistics;
 * :mod:`~drivesynth.verify.run`: a whole verification to indices.csv and
@@ -24,10 +24,10 @@ from __future__ import annotations
 _LAZY = {
     "verify_campaign": "run",
     "Verification": "run",
-    "replay_case": "cases",
-    "run_case": "cases",
+    "replay_case": "case_run",
+    "run_case": "case_run",
     "expand": "cases",
-    "case_from_row": "cases",
+    "case_from_row": "case_run",
     "Context": "cases",
     "run_cases": "sweep",
     "backlash_report": "backlash",

@@ -2,7 +2,7 @@
 
 :func:`compare` returns a JSON-ready dict:
 
-* ``shuffle``: per gear 1..5, H_m's shuffle mode (eigenvalues of A_i:
+* ``shuffle``: per forward gear 1..N of the vehicle, H_m's shuffle mode (eigenvalues of A_i:
   damped frequency f_d, natural frequency f_n, ζ) against the frequency and
   damping ratio of H_M's response to a small torque step in that gear (the
   experiment of :mod:`drivesynth.reduction.identify`), with the relative frequency error
@@ -42,7 +42,7 @@ TARGETS = {"shuffle_rel": 0.05, "steady_state_rel": 0.005, "slip_time_rel": 0.10
 def _clutch_times(res) -> dict:
     cl = res["clutch"]
     dt = res.t[1] - res.t[0]
-    return {name: float(np.sum(cl == sid) * dt) for sid, name in L.FSM_STATES["clutch"].items()}
+    return {name: float(np.sum(cl == sid) * dt) for sid, name in L.CLUTCH_STATES.items()}
 
 
 def _lockups(res) -> list:
@@ -76,7 +76,7 @@ def scenario_metrics(hm, hM) -> dict:
 
 def shuffle_table(rm) -> list:
     rows = []
-    for g in (1, 2, 3, 4, 5):
+    for g in rm.forward_gears:
         gm = rm.gears[g]
         sh = rm.shuffle(g)
         f = gm.fit

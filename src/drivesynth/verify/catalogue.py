@@ -3,7 +3,7 @@
 One table for the console, the CSV, the report and the regression gate; the indices themselves are
 computed by :mod:`drivesynth.verify.indices` (trace and event indices), :mod:`drivesynth.verify.backlash`
 (backlash crossings), :mod:`drivesynth.verify.manoeuvre` (shifts and launches) and
-:mod:`drivesynth.verify.cases` (the simulation's own checks and the aggregation over events).
+:mod:`drivesynth.verify.case_run` (the simulation's own checks and the aggregation over events).
 
 :data:`CATALOGUE` maps each index name to an :class:`IndexInfo`: its unit ("" for a ratio, a
 fraction, a flag or a count), a one-line description and its direction (:data:`LOWER` is better,

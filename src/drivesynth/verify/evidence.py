@@ -43,7 +43,8 @@ from drivesynth.spec import load_scenario, scenario_path
 from drivesynth.spec.campaign import Campaign
 from drivesynth.verify.agreement import SCENARIOS, compare, targets
 from drivesynth.verify.backlash import Crossing
-from drivesynth.verify.cases import Case, Context, expand, find_case, run_case
+from drivesynth.verify.case_run import run_case
+from drivesynth.verify.cases import Case, Context, expand, find_case
 
 __all__ = [
     "AGREEMENT_CACHE_MAX",
@@ -84,7 +85,8 @@ _PREPARED_MAX = 4
 class Trace:
     """Some channels of a simulation result: ``trace.t`` (s) and ``trace["a_vehicle"]`` as in the result.
 
-    ``model`` ("H_M" or "H_m"), ``scenario`` and ``vehicle`` name the run.
+    ``model`` ("H_M" or "H_m"), ``scenario`` and ``vehicle`` name the run; ``n_gears`` is the vehicle's
+    number of forward gears (None: not known).
     """
 
     t: np.ndarray
@@ -92,6 +94,7 @@ class Trace:
     model: str = ""
     scenario: str = ""
     vehicle: str = ""
+    n_gears: int | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.channels[name]
@@ -117,7 +120,8 @@ class Trace:
                 chans[n] = np.array(res[n])
             except KeyError:
                 continue
-        return cls(np.array(res.t), chans, str(res.model), str(res.scenario), str(res.vehicle))
+        return cls(np.array(res.t), chans, str(res.model), str(res.scenario), str(res.vehicle),
+                   getattr(res, "n_gears", None))
 
 
 @dataclass(frozen=True)
@@ -132,7 +136,7 @@ class CaseEvidence:
     params : dict
         The drawn parameters (dotted key -> absolute value, number or list).
     row : dict
-        The replayed row of indices (as :func:`drivesynth.verify.cases.run_case` gives it).
+        The replayed row of indices (as :func:`drivesynth.verify.case_run.run_case` gives it).
     trace : Trace
         The channels :data:`CASE_CHANNELS` over time (s).
     crossings : tuple of Crossing

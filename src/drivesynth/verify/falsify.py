@@ -23,12 +23,13 @@ dimensions (DE and CMA-ES on a slightly wider cube clipped onto it, :data:`BOUND
 the search seed and the target's id (:func:`~drivesynth.verify.falsify_space.target_seed`) and stop at
 exactly ``budget`` simulated runs (a method that converges early restarts with a fresh seed until the
 budget is spent).  Every run is a :class:`~drivesynth.verify.cases.Case` run by
-:func:`~drivesynth.verify.cases.run_case`; each batch (a random batch, a DE generation, a CMA-ES
+:func:`~drivesynth.verify.case_run.run_case`; each batch (a random batch, a DE generation, a CMA-ES
 population) goes through :func:`drivesynth.verify.sweep.run_cases` (serially with ``workers=1``, else on
 a local process pool started for that batch, or on Dask), so the result is the same however it ran.
 
 Each violated requirement of a target gets a counterexample campaign (:mod:`drivesynth.verify.falsify_files`)
-beside ``falsification.json``.
+beside ``falsification.json``.  The output folder is written as a whole once the search is complete
+(:func:`drivesynth.base.io.output_folder`): an interrupted or failed run leaves the previous folder as it was.
 """
 
 from __future__ import annotations
@@ -43,10 +44,12 @@ from typing import Any
 import numpy as np
 
 from drivesynth.base.errors import InputError
-from drivesynth.base.io import atomic_write_text
+from drivesynth.base.interrupt import Interrupted
+from drivesynth.base.io import atomic_write_text, check_output_folder, output_folder, unchanged
 from drivesynth.spec.campaign import SEARCH_METHODS, Campaign
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.project import portable, write_root
 from drivesynth.spec.requirements import Requirement
+from drivesynth.verify.case_run import check_controllers
 from drivesynth.verify.cases import Context
 from drivesynth.verify.falsify_files import counterexample_name, counterexample_toml, write_counterexample
 from drivesynth.verify.falsify_space import Target, find_targets, target_seed
@@ -85,7 +88,7 @@ def normalised_margin(req: Requirement, row: dict) -> float | None:
     ----------
     req : Requirement
     row : dict
-        A case's row (:func:`~drivesynth.verify.cases.run_case`).
+        A case's row (:func:`~drivesynth.verify.case_run.run_case`).
 
     Returns
     -------
@@ -396,8 +399,8 @@ class Falsification:
 
 
 def default_falsify_out(camp: Campaign) -> Path:
-    """``reports/<campaign>-falsify/`` under the repository (or the working folder)."""
-    return (repo_root() or Path.cwd()) / "reports" / f"{camp.name}-falsify"
+    """``reports/<campaign>-falsify/`` under the project (or the working folder)."""
+    return write_root() / "reports" / f"{camp.name}-falsify"
 
 
 def _check_options(budget: int, method: str, workers: int | None) -> None:
@@ -411,15 +414,9 @@ def _check_options(budget: int, method: str, workers: int | None) -> None:
 
 
 def _prepare(out) -> Path:
-    p = Path(out)
-    if p.exists() and not p.is_dir():
-        raise InputError(f"--out {p}: exists and is not a folder; fix: give a folder for falsification.json")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {p}: cannot create the folder ({exc.strerror or exc}); fix: choose a writable "
-                         "folder") from None
-    return p
+    """The output folder, checked before any work (nothing is created): it is replaced as a whole."""
+    return check_output_folder(out, "falsification.json", "falsification",
+                               "falsification.json and the counterexamples")
 
 
 def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT_BUDGET, method: str = "de",
@@ -442,7 +439,9 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     controllers, requirements : list of str, optional
         Search only these controllers / requirement ids.
     out : path, optional
-        The folder of falsification.json and the counterexamples (default reports/<campaign>-falsify/).
+        The folder of falsification.json and the counterexamples (default reports/<campaign>-falsify/),
+        replaced as a whole when the search completes; a folder that is not empty and holds no
+        falsification.json is refused before any work.
     workers, scheduler, client
         Where the runs go (:func:`drivesynth.verify.sweep.run_cases`): ``workers=1`` serially, None all cores.
     write : bool
@@ -467,18 +466,26 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     if seed < 0:
         raise InputError(f"--seed {seed}: must be >= 0; fix: give a non-negative integer seed")
     reqs = load_campaign_requirements(camp)
+    check_controllers(camp)                    # every gain file's controller builds, before any run
     ctx = Context.of(camp)
     targets = find_targets(camp, ctx, reqs, seed, controllers, requirements)
     out_dir = _prepare(out if out is not None else default_falsify_out(camp)) if write else None
-    with CaseRunner(ctx, workers, scheduler, client) as runner:
-        results = search_targets(targets, ctx, budget, method, seed, runner, on_target, progress)
-    files = counterexamples(camp, results, method, seed, out_dir)
-    summary = falsification_summary(camp, method, seed, budget, results)
-    f = Falsification(camp, method, seed, budget, results, summary, out_dir, files)
-    if out_dir is not None:
-        js = atomic_write_text(out_dir / "falsification.json", to_json(summary))
-        f.files.append(js)
-    return f
+    try:
+        with CaseRunner(ctx, workers, scheduler, client) as runner:
+            results = search_targets(targets, ctx, budget, method, seed, runner, on_target, progress)
+    except Interrupted as e:
+        if out_dir is not None:
+            e.note = unchanged(out_dir)
+        raise
+    if out_dir is None:
+        summary = falsification_summary(camp, method, seed, budget, results)
+        return Falsification(camp, method, seed, budget, results, summary, None,
+                             counterexamples(camp, results, method, seed, None))
+    with output_folder(out_dir) as st:         # the folder as a whole, or nothing
+        files = counterexamples(camp, results, method, seed, st.path, shown_as=out_dir)
+        summary = falsification_summary(camp, method, seed, budget, results)
+        files.append(atomic_write_text(st.path / "falsification.json", to_json(summary)))
+    return Falsification(camp, method, seed, budget, results, summary, out_dir, [out_dir / p.name for p in files])
 
 
 def search_targets(targets: list[Target], ctx: Context, budget: int, method: str, seed: int, runner: CaseRunner,
@@ -632,7 +639,7 @@ def falsification_summary(camp: Campaign, method: str, seed: int, budget: int, r
     """
     n_bad = sum(1 for r in results if r.violated)
     return {
-        "campaign": {"name": camp.name, "source": str(Path(camp.source).resolve()), "spec_hash": camp.spec_hash,
+        "campaign": {"name": camp.name, "source": portable(camp.source), "spec_hash": camp.spec_hash,
                      "seed": camp.seed},
         "method": method, "seed": seed, "budget": budget,
         "verdict": "fail" if n_bad else "pass", "n_targets": len(results), "n_violated": n_bad,

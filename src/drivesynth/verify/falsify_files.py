@@ -21,7 +21,8 @@ from typing import Any
 
 from drivesynth.base.io import atomic_write_text
 from drivesynth.spec.campaign import Campaign, Damper, GainFile
-from drivesynth.spec.common import repo_root, toml_key, toml_value
+from drivesynth.spec.common import toml_key, toml_value
+from drivesynth.spec.project import portable
 from drivesynth.verify.falsify_space import SPEED_KEY, Target
 
 __all__ = ["counterexample_name", "counterexample_toml", "write_counterexample"]
@@ -51,15 +52,8 @@ def counterexample_name(campaign: str, target: Target, requirement_id: str) -> s
 
 
 def _path(p) -> str:
-    """A file as a counterexample names it: relative to the repository root when inside it, else absolute."""
-    a = Path(p).resolve()
-    root = repo_root()
-    if root is not None:
-        try:
-            return a.relative_to(root.resolve()).as_posix()
-        except ValueError:
-            pass
-    return str(a)
+    """A file as a counterexample names it: relative to the project (or to the shipped defaults), else absolute."""
+    return portable(Path(p).resolve())
 
 
 def _controller_entry(camp: Campaign, name: str) -> Any:

@@ -204,7 +204,7 @@ class Target:
         Parameters
         ----------
         row : dict
-            A row of :func:`~drivesynth.verify.cases.run_case` (``speed_kmh`` and ``param.<key>`` entries).
+            A row of :func:`~drivesynth.verify.case_run.run_case` (``speed_kmh`` and ``param.<key>`` entries).
 
         Returns
         -------

@@ -23,7 +23,6 @@ no summary.json is not a verification's, and is refused before any work.
 from __future__ import annotations
 
 import csv
-import errno
 import io
 import json
 import math
@@ -35,25 +34,24 @@ from pathlib import Path
 
 from drivesynth.base.errors import InputError
 from drivesynth.base.interrupt import Interrupted
-from drivesynth.base.io import atomic_write_text, staged_folder
+from drivesynth.base.io import atomic_write_text, check_output_folder, output_folder, unchanged
 from drivesynth.base.parallel import default_workers
 from drivesynth.spec.campaign import Campaign
-from drivesynth.spec.common import repo_root
+from drivesynth.spec.names import CAMPAIGNS_REL
+from drivesynth.spec.project import folders, portable, write_root
 from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.backlash import BACKLASH_KEYS
-from drivesynth.verify.cases import (
+from drivesynth.verify.case_run import (
     EVENT_AGG_KEYS,
     INDEX_KEYS,
-    MAX_CASES,
     META_KEYS,
     PARAM_PREFIX,
     PER_EVENT_KEYS,
     SIM_KEYS,
     TRACE_KEYS,
-    Context,
-    check_case_count,
-    expand,
+    check_controllers,
 )
+from drivesynth.verify.cases import MAX_CASES, Context, check_case_count, expand
 from drivesynth.verify.confidence import CONFIDENCE, thin_operating_points
 from drivesynth.verify.falsify import falsification_summary
 from drivesynth.verify.inputs import as_campaign, load_campaign_requirements, to_json
@@ -149,7 +147,7 @@ def rows_to_csv(rows: list[dict]) -> str:
 
 
 def read_indices_csv(path) -> list[dict]:
-    """Rows of an indices.csv as dicts of strings (for :func:`~drivesynth.verify.cases.case_from_row`).
+    """Rows of an indices.csv as dicts of strings (for :func:`~drivesynth.verify.case_run.case_from_row`).
 
     Parameters
     ----------
@@ -164,9 +162,8 @@ def read_indices_csv(path) -> list[dict]:
 
 
 def default_out(campaign: Campaign) -> Path:
-    """The default report folder, ``reports/<campaign name>/`` under the repository (or the working folder)."""
-    root = repo_root() or Path.cwd()
-    return root / "reports" / campaign.name
+    """The default report folder, ``reports/<campaign name>/`` under the project (or the working folder)."""
+    return write_root() / "reports" / campaign.name
 
 
 def check_out(out) -> Path:
@@ -184,51 +181,25 @@ def check_out(out) -> Path:
     ------
     drivesynth.base.errors.InputError
         When ``out`` is a file, a folder that is not empty and has no summary.json (not a verification's
-        folder, so not replaced), or cannot be created.
+        folder, so not replaced), or cannot be created (:func:`drivesynth.base.io.check_output_folder`).
     """
-    p = Path(out)
-    if p.exists() and not p.is_dir():
-        raise InputError(f"--out {p}: exists and is not a folder; fix: give a folder for indices.csv and summary.json")
-    if p.is_dir() and not (p / "summary.json").is_file() and any(p.iterdir()):
-        raise InputError(f"--out {p}: not empty and holds no summary.json, so not a verification's folder (it "
-                         "would be replaced as a whole); fix: give a new or empty folder, or an earlier --out")
-    anc = p.parent
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    if not anc.is_dir() or not os.access(anc, os.W_OK | os.X_OK):
-        raise InputError(f"--out {p}: cannot create the folder ({anc} is not a writable folder); fix: choose a "
-                         "writable folder")
-    return p
+    return check_output_folder(out, "summary.json", "verification", "indices.csv and summary.json")
 
 
 def _write(v: Verification, out_dir: Path, finish) -> list[Path]:
     """Write the results into a staged folder, then swap it in for ``out_dir`` (see the module docstring)."""
-    st = None
-    try:
-        with staged_folder(out_dir) as st:
-            written = [atomic_write_text(st.path / "indices.csv", rows_to_csv(v.rows)),
-                       atomic_write_text(st.path / "summary.json", to_json(v.summary))]
-            if v.search is not None:
-                written.append(atomic_write_text(st.path / "falsification.json", to_json(
-                    falsification_summary(v.campaign, v.search.method, v.search.seed, v.search.budget,
-                                          v.search.results))))
-                for name, text in v.search.files.items():
-                    atomic_write_text(st.path / COUNTEREXAMPLES_DIR / name, text, make_parents=True)
-            if finish is not None:
-                written += list(finish(st.path, v))
-    except Interrupted as e:
-        e.note = (f"results complete in {out_dir}" if st is not None and st.committed
-                  else f"nothing written, {out_dir} is as it was")
-        raise
-    except OSError as exc:
-        if st is not None and exc.errno not in _NO_ROOM:
-            raise
-        raise InputError(f"--out {out_dir}: cannot write the results ({exc.strerror or exc}); nothing written, "
-                         f"{out_dir} is as it was; fix: choose a writable folder with free space") from None
+    with output_folder(out_dir) as st:
+        written = [atomic_write_text(st.path / "indices.csv", rows_to_csv(v.rows)),
+                   atomic_write_text(st.path / "summary.json", to_json(v.summary))]
+        if v.search is not None:
+            written.append(atomic_write_text(st.path / "falsification.json", to_json(
+                falsification_summary(v.campaign, v.search.method, v.search.seed, v.search.budget,
+                                      v.search.results))))
+            for name, text in v.search.files.items():
+                atomic_write_text(st.path / COUNTEREXAMPLES_DIR / name, text, make_parents=True)
+        if finish is not None:
+            written += list(finish(st.path, v))
     return [out_dir / p.name for p in written]
-
-
-_NO_ROOM = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
 
 
 def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=None, workers: int | None = None,
@@ -274,6 +245,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     camp = as_campaign(campaign)
     reqs = load_campaign_requirements(camp)
     check_case_count(camp, max_cases)          # before any folder is looked at or any case is drawn
+    check_controllers(camp)                    # every gain file's controller builds, before any case runs
     out_dir = None
     if write:
         out_dir = check_out(out if out is not None else default_out(camp))
@@ -302,7 +274,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
         replays = replay_counterexamples(camp)
     except Interrupted as e:
         if out_dir is not None:
-            e.note = f"nothing written, {out_dir} is as it was"
+            e.note = unchanged(out_dir)
             if cache is not None and cache.kept:
                 e.note += f"; {cache.kept} finished cases kept for the same command with --resume"
         raise
@@ -336,13 +308,12 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
 
 def _campaign_ref(camp: Campaign) -> str:
     src = Path(camp.source)
-    root = repo_root()
     try:
-        if root is not None and src.resolve().parent == (root / "verification" / "campaigns").resolve():
+        if any(src.resolve().parent == d.resolve() for d in folders(CAMPAIGNS_REL)):
             return src.stem
-        return str(src.resolve().relative_to(Path.cwd().resolve()))
-    except (ValueError, OSError):
+    except OSError:
         return str(src)
+    return portable(src)
 
 
 def controller_verdicts(reqs: list[Requirements], rows: list[dict], ref=None) -> dict:
@@ -398,12 +369,12 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     n_fail = sum(1 for v in verdicts if v["verdict"] == "fail")
     return {
         "campaign": {
-            "name": camp.name, "description": camp.campaign.description, "source": camp.source,
+            "name": camp.name, "description": camp.campaign.description, "source": portable(camp.source),
             "spec_hash": camp.spec_hash, "seed": camp.seed, "n_cases": len(rows),
-            "vehicle": {"name": camp.vehicle.meta.name, "source": camp.vehicle.source,
+            "vehicle": {"name": camp.vehicle.meta.name, "source": portable(camp.vehicle.source),
                         "spec_hash": camp.vehicle.spec_hash},
             "controllers": sorted(camp.controllers),
-            "requirements": [{"name": r.name, "source": r.source, "spec_hash": r.spec_hash} for r in reqs],
+            "requirements": [{"name": r.name, "source": portable(r.source), "spec_hash": r.spec_hash} for r in reqs],
         },
         "verdict": "fail" if n_fail else "pass",
         "n_requirements": len(verdicts),

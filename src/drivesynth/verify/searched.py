@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from drivesynth.spec.campaign import Campaign, load_campaign
+from drivesynth.spec.project import portable
 from drivesynth.spec.requirements import Requirements
 from drivesynth.verify.cases import Context, expand
 from drivesynth.verify.falsify import TargetResult, counterexample_texts, objective, search_targets, violations
@@ -264,7 +265,7 @@ def search_summary(search: Search | None, replays: list[Replay]) -> dict | None:
     """
     if search is None and not replays:
         return None
-    d: dict = {"replayed": [{"file": str(rp.path), "cases": rp.n_cases, "failed": rp.failed} for rp in replays]}
+    d: dict = {"replayed": [{"file": portable(rp.path), "cases": rp.n_cases, "failed": rp.failed} for rp in replays]}
     if search is not None:
         tgts = []
         for r in search.results:

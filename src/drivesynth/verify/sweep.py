@@ -1,6 +1,6 @@
 """Running many cases: serially, on a local process pool, or on a Dask cluster.
 
-All three run the same pure function (:func:`drivesynth.verify.cases.run_case`)
+All three run the same pure function (:func:`drivesynth.verify.case_run.run_case`)
 on the same :class:`~drivesynth.verify.cases.Case` objects and return the
 rows ordered by case index, so the results are bit-identical whichever way
 they ran (the seeds travel with the cases; nothing depends on which worker
@@ -42,7 +42,8 @@ from drivesynth.base.interrupt import worker_signals
 from drivesynth.base.parallel import default_workers, start_method
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
-from drivesynth.verify.cases import Case, Context, run_case
+from drivesynth.verify.case_run import run_case
+from drivesynth.verify.cases import Case, Context
 
 _WORKER_CTX: Context | None = None
 
@@ -152,7 +153,7 @@ class CaseRunner:
     ``run_cases`` makes one for its cases; a search that runs hundreds of small batches (a DE generation, a
     CMA-ES population) keeps one open, so that the pool starts once (after the first case has warmed the
     simulator up in this process) instead of once per batch.  The rows are those of
-    :func:`~drivesynth.verify.cases.run_case`, however and wherever they ran.
+    :func:`~drivesynth.verify.case_run.run_case`, however and wherever they ran.
 
         with CaseRunner(ctx, workers=2) as runner:
             rows = runner.run(cases)

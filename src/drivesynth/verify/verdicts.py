@@ -19,8 +19,9 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from drivesynth.spec.project import portable
 from drivesynth.spec.requirements import Requirement, Requirements
-from drivesynth.verify.cases import INDEX_KEYS, PARAM_PREFIX, PER_EVENT_KEYS
+from drivesynth.verify.case_run import INDEX_KEYS, PARAM_PREFIX, PER_EVENT_KEYS
 from drivesynth.verify.confidence import clopper_pearson_upper
 
 _EVENT_COL = re.compile(r"^e([1-9][0-9]*)\.(.+)$")
@@ -180,7 +181,7 @@ def evaluate_all(req_sets: Sequence[Requirements], rows: Sequence[dict], campaig
     for rs in req_sets:
         for req in rs.requirement:
             v = evaluate(req, rows, campaign_ref)
-            v["requirements_file"] = rs.source
+            v["requirements_file"] = portable(rs.source)
             out.append(v)
     return out
 

@@ -22,8 +22,9 @@ of ω_p, ω_diff and ω_b onto ω_p = r (ω_diff - ω_b), α_p = 0, the kinetic
 energy lost being booked as dissipation.  Disengaging releases the elastic
 energy of α_p the same way.
 
-The FSM (Fig. 13) is sequential between the forward gears, 1 - 2 - 3 - 4 - 5,
-with neutral reachable from every gear and reverse only through neutral.  A
+The FSM (Fig. 13) is sequential between the forward gears, 1 - 2 - ... - N (N the
+vehicle's number of forward gears, ``gearbox.ratios``; the paper's car has five),
+with neutral reachable from every gear and reverse only through neutral: N + 2 states.  A
 lever request moves it one state per sample toward the request, so a request
 that jumps gears passes through the states between (2 -> 4 passes 3, 3 -> R
 passes N); N -> gear and gear -> N are one transition.
@@ -37,5 +38,5 @@ __all__ = ["ratio"]
 
 @njit_leaf
 def ratio(P, gear):
-    """Overall ratio r = τ_i τ_diff (input speed / output speed) for gear -1..5 (0 in neutral)."""
+    """Overall ratio r = τ_i τ_diff (input speed / output speed) for gear -1, 0, 1..N (0 in neutral)."""
     return P[int(P[L.RATIO_OFF]) + gear + 1]

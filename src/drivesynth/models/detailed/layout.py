@@ -4,14 +4,21 @@ The compiled kernel sees a vehicle as one flat float64 array ``P`` (scalars
 first, then the lookup tables at the offsets below), the continuous state as
 ``x``, the discrete state as an int64 array ``mode`` (one field per FSM of the
 paper), the per-FSM memory as ``mem`` and the exogenous inputs as ``u``.
-Everything here is a plain integer constant so numba folds it.
+Everything here is a plain integer constant so numba folds it, except the Python-side names of the
+FSM states (:func:`fsm_states`, :func:`state_name`): the gearbox FSM has one state per gear of the
+vehicle, -1 (reverse), 0 (neutral) and 1..N, so its states follow the vehicle's gear count.  The
+kernel needs no gear count: the gear is an index into the ratio table of ``P`` (``RATIO_OFF``, N + 2
+entries), and every gear a run requests is checked against the vehicle before it starts.
 """
+
+from drivesynth.spec.gears import gear_name
 
 __all__ = ["OMEGA_E", "OMEGA_CLUTCH", "ALPHA_SPRINGS", "OMEGA_P", "ALPHA_P", "OMEGA_DIFF", "ALPHA_B", "OMEGA_B",
            "ALPHA_DW", "OMEGA_W", "ALPHA_TIRE", "OMEGA_V", "NS", "W_IN", "W_DISS", "W_TIRE", "W_SLOPE", "NX",
            "STATE_NAMES", "STATE_UNITS", "STATE_DESCRIPTIONS", "M_CLUTCH", "M_SPRINGS", "M_SUSP", "M_GEAR",
            "M_BACKLASH", "M_TIRE", "NM", "CLUTCH_OPEN", "CLUTCH_SLIP", "CLUTCH_CLOSE", "TIRE_START", "TIRE_ONE",
-           "TIRE_TWO", "TIRE_THREE", "TIRE_FOUR", "FSM_NAMES", "FSM_STATES", "MEM_SLIP_SIGN", "MEM_TIRE_A0",
+           "TIRE_TWO", "TIRE_THREE", "TIRE_FOUR", "FSM_NAMES", "FIXED_FSM_STATES", "CLUTCH_STATES",
+           "gearbox_states", "fsm_states", "state_name", "MEM_SLIP_SIGN", "MEM_TIRE_A0",
            "MEM_TIRE_T0", "MEM_W_RESET", "NMEM", "U_TE", "U_TENG", "U_TBRAKE", "U_SLOPE", "U_PCLUTCH", "U_GEAR", "NU",
            "INPUT_NAMES", "INPUT_UNITS", "G_SPR_LO", "G_SPR_HI", "G_SUSP_LO", "G_SUSP_HI", "G_BL_LO", "G_BL_HI",
            "G_TIRE_A", "G_TIRE_B", "G_CLUTCH", "NG", "GUARD_FSM", "J_E", "J_CLUTCH", "CLUTCH_CAP", "MU_S",
@@ -66,7 +73,7 @@ STATE_DESCRIPTIONS = (
 M_CLUTCH = 0    # 0 Open, 1 Slip, 2 Close                       (Fig. 8)
 M_SPRINGS = 1   # clutch-spring segment 0..7                    (Fig. 11)
 M_SUSP = 2      # 0 High1, 1 Low, 2 High2                       (eq. 9, Fig. 12)
-M_GEAR = 3      # -1 reverse, 0 neutral, 1..5                   (Fig. 13)
+M_GEAR = 3      # -1 reverse, 0 neutral, 1..N (the vehicle's)    (Fig. 13)
 M_BACKLASH = 4  # 0 Coupled-Down, 1 Free, 2 Coupled-Up          (Fig. 14)
 M_TIRE = 5      # 0 Start, 1 One, 2 Two, 3 Three, 4 Four        (Fig. 16)
 NM = 6
@@ -75,14 +82,34 @@ CLUTCH_OPEN, CLUTCH_SLIP, CLUTCH_CLOSE = 0, 1, 2
 TIRE_START, TIRE_ONE, TIRE_TWO, TIRE_THREE, TIRE_FOUR = 0, 1, 2, 3, 4
 
 FSM_NAMES = ("clutch", "clutch_springs", "suspension", "gearbox", "backlash", "tire")
-FSM_STATES = {
-    "clutch": {0: "Open", 1: "Slip", 2: "Close"},
+CLUTCH_STATES = {0: "Open", 1: "Slip", 2: "Close"}
+#: the states of the FSMs whose size does not depend on the vehicle (all but the gearbox)
+FIXED_FSM_STATES = {
+    "clutch": CLUTCH_STATES,
     "clutch_springs": {i: f"segment {i + 1}" for i in range(8)},
     "suspension": {0: "High1", 1: "Low", 2: "High2"},
-    "gearbox": {-1: "Reverse", 0: "Neutral", 1: "1st", 2: "2nd", 3: "3rd", 4: "4th", 5: "5th"},
     "backlash": {0: "Coupled-Down", 1: "Free", 2: "Coupled-Up"},
     "tire": {0: "Start", 1: "One", 2: "Two", 3: "Three", 4: "Four"},
 }
+
+
+def gearbox_states(n_gears: int) -> dict:
+    """The gearbox FSM's states (Fig. 13) of a gearbox with ``n_gears`` forward gears: -1 Reverse, 0 Neutral,
+    1 1st .. N (N + 2 states)."""
+    return {g: gear_name(g) for g in range(-1, int(n_gears) + 1)}
+
+
+def fsm_states(n_gears: int) -> dict:
+    """Every FSM's states (id -> name) in the order of :data:`FSM_NAMES`, the gearbox with ``n_gears`` forward
+    gears."""
+    return {name: gearbox_states(n_gears) if name == "gearbox" else FIXED_FSM_STATES[name] for name in FSM_NAMES}
+
+
+def state_name(fsm: str, sid: int) -> str:
+    """The name of state ``sid`` of FSM ``fsm`` (any gear of any gearbox; the id as text if unknown)."""
+    if fsm == "gearbox":
+        return gear_name(sid) if int(sid) >= -1 else str(int(sid))
+    return FIXED_FSM_STATES[fsm].get(int(sid), str(int(sid)))
 
 # --- FSM memory (floats that a mode carries) ---------------------------------
 MEM_SLIP_SIGN = 0   # +1 / -1: direction of slip while in Slip
@@ -97,7 +124,7 @@ U_TENG = 1      # engine temperature t_engine [degC]
 U_TBRAKE = 2    # brake torque T_brake [N m]
 U_SLOPE = 3     # road slope P% [%]
 U_PCLUTCH = 4   # clutch plate pressure P_clutch [Pa]
-U_GEAR = 5      # gear lever request (-1..5)
+U_GEAR = 5      # gear lever request (-1, 0, 1..N)
 NU = 6
 INPUT_NAMES = ("T_e", "t_engine", "T_brake", "slope", "P_clutch", "gear")
 INPUT_UNITS = ("N m", "degC", "N m", "%", "Pa", "1")
@@ -153,5 +180,5 @@ FR_OFF = 35           # offset of speeds, then temperatures, then torques row-ma
 MU_N = 36
 MU_OFF = 37           # offset of slip speeds, then mu_d values
 SPR_OFF = 38          # offset of 7 breakpoints, 8 stiffnesses, 8 dampings, 8 torque offsets
-RATIO_OFF = 39        # offset of the 7 overall ratios r = tau_i tau_diff for gears -1..5
+RATIO_OFF = 39        # offset of the N + 2 overall ratios r = tau_i tau_diff for gears -1, 0, 1..N
 NSCALAR = 40

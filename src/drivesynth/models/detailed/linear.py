@@ -65,11 +65,14 @@ NDIR = 7
 
 @njit_leaf
 def mode_key(mode):
-    """One integer per mode of A_m: clutch, spring segment, suspension regime, gear, backlash side, tire branch."""
-    k = mode[L.M_CLUTCH]
+    """One integer per mode of A_m: gear, clutch, spring segment, suspension regime, backlash side, tire branch.
+
+    The gear slot (gear + 1, 0..N + 1) is the leading digit, so the key is one to one for a gearbox of any
+    number of gears; the other FSMs have fixed sizes."""
+    k = mode[L.M_GEAR] + 1
+    k = k * 3 + mode[L.M_CLUTCH]
     k = k * 8 + mode[L.M_SPRINGS]
     k = k * 3 + mode[L.M_SUSP]
-    k = k * 7 + (mode[L.M_GEAR] + 1)
     k = k * 3 + mode[L.M_BACKLASH]
     return k * 5 + mode[L.M_TIRE]
 

@@ -21,7 +21,8 @@ def clutch_cap(veh) -> float:
 
 
 def overall_ratios(veh) -> np.ndarray:
-    """Overall ratios r = τ_i τ_diff (input / output speed) for gears -1 (reverse, < 0), 0 (neutral, 0), 1..5."""
+    """Overall ratios r = τ_i τ_diff (input / output speed) for gears -1 (reverse, < 0), 0 (neutral, 0), 1..N
+    (N + 2 entries, index gear + 1)."""
     gb = veh.gearbox
     r = [-gb.reverse_ratio * gb.tau_diff, 0.0] + [g * gb.tau_diff for g in gb.ratios]
     return np.array(r, dtype=np.float64)

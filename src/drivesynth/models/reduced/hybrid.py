@@ -107,9 +107,10 @@ class HmParams:
         self.air = rm.air_coef
         self.roll = rm.T_roll
         self.v_eps = rm.v_eps
-        self.r = [0.0] * 7
-        self.k = [0.0] * 7
-        self.b = [0.0] * 7
+        slots = max(rm.gears) + 2      # gear slots -1, 0, 1..N (index gear + 1); neutral stays 0
+        self.r = [0.0] * slots
+        self.k = [0.0] * slots
+        self.b = [0.0] * slots
         for g, gm in rm.gears.items():
             self.r[g + 1] = gm.ratio
             self.k[g + 1] = gm.k

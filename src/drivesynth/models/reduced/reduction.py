@@ -49,13 +49,11 @@ from drivesynth.models.detailed.params import (
 )
 from drivesynth.models.reduced import layout as RL
 
-__all__ = ["ALL_GEARS", "FORWARD_GEARS", "N_FIT", "T_ENGINE_LIN", "DampingFit", "GearModel", "ReducedModel",
+__all__ = ["N_FIT", "T_ENGINE_LIN", "DampingFit", "GearModel", "ReducedModel",
            "a_matrix", "analytic", "clutch_spring_line", "friction_line", "mu_d_constant", "parallel", "stiffness"]
 
 T_ENGINE_LIN = 110.0        # degC: temperature of the T_fric linearisation (Sec. 4.1)
 N_FIT = 2001                # points of the uniform grids of the least-squares fits
-FORWARD_GEARS = (1, 2, 3, 4, 5)
-ALL_GEARS = (-1, 1, 2, 3, 4, 5)
 
 
 def parallel(a: float, b: float) -> float:
@@ -203,7 +201,7 @@ class ReducedModel:
     air_coef: float              # 0.5 ρ C_x A R_eff³
     T_roll: float                # c_roll M_v g R_eff
     v_eps: float                 # regularisation speed of the Coulomb terms [rad/s]
-    gears: dict                  # gear -> GearModel (reverse -1 and 1..5)
+    gears: dict                  # gear -> GearModel (reverse -1 and the forward gears 1..N of the vehicle)
     fits: dict = field(default_factory=dict)   # friction / spring line diagnostics
     friction_model: str = "line"  # "line": eq. 29 (H_m); "table": H_M's T_fric table (diagnostic only)
 
@@ -214,12 +212,17 @@ class ReducedModel:
 
     # -- per gear ------------------------------------------------------------
     @property
+    def forward_gears(self) -> tuple[int, ...]:
+        """The forward gears 1..N of the vehicle (each with its closed-clutch system)."""
+        return tuple(sorted(g for g in self.gears if g > 0))
+
+    @property
     def J_1(self) -> float:
         """J_e + J_clutch_eq: engine side inertia with the clutch Close."""
         return self.J_e + self.J_clutch_eq
 
     def gear_model(self, gear: int) -> GearModel:
-        """The :class:`GearModel` of ``gear`` (-1, 1..5); InputError for neutral or an unknown gear."""
+        """The :class:`GearModel` of ``gear`` (-1, 1..N); InputError for neutral or an unknown gear."""
         if gear not in self.gears:
             raise InputError(f"gear: {gear} has no closed-clutch linear system; fix: use one of "
                              f"{', '.join(str(g) for g in sorted(self.gears))} (0 is neutral)")
@@ -319,7 +322,7 @@ def analytic(veh) -> ReducedModel:
     K, rng, k_info = clutch_spring_line(veh)
     ratios = overall_ratios(veh)
     gears = {}
-    for g in ALL_GEARS:
+    for g in (-1, *veh.forward_gears):                 # reverse and every forward gear (eqs. 37-39 per gear)
         r = float(ratios[g + 1])
         k1, k2, k = stiffness(veh, r, K)
         gears[g] = GearModel(gear=g, ratio=r, k=k, b=float("nan"), k1=k1, k2=k2)

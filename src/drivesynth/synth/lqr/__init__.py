@@ -27,8 +27,9 @@ augmented with the discrete integral of the tracking error e = T_ref - T_sma = -
     z = (eps, s, x_i),  z+ = A z + B dT,  A = [[Ad, 0], [-dt k, -dt b, 1]],  B = [Bd; 0].
 
 Q = q_s s^2 + q_e e^2 + q_i x_i^2, R = 1 / torque_max^2 (Bryson's rule, settings [lqr]; each maximum one
-value for every gear or five, one per gear: the step the driver's demand makes at the wheel, r times the
-engine's, shrinks with the gear, and so does the engine-side inertia that crosses the backlash gap alone);
+value for every gear or a list with one per forward gear of the vehicle: the step the driver's demand
+makes at the wheel, r times the engine's, shrinks with the gear, and so does the engine-side inertia that
+crosses the backlash gap alone);
 K = (R + B'PB)^-1 B'PA from the discrete Riccati equation (``control.dlqr``).
 
 **Kalman filter.**  x_e = (alpha_t, omega_e, omega_v, T_load): H_m with its load input made a
@@ -84,7 +85,6 @@ from drivesynth.synth.lqr.content import design, design_summary, eigenvalue_list
 from drivesynth.synth.lqr.controller import LqrController, controller_from_gains, initial_controller_state, prime
 from drivesynth.synth.lqr.law import controller_matrices, passthrough_matrices
 from drivesynth.synth.lqr.layout import (
-    CONTROLLER_GEARS,
     CONTROLLER_STATES,
     DESIGN_STATES,
     ESTIMATOR_STATES,
@@ -93,6 +93,8 @@ from drivesynth.synth.lqr.layout import (
     KIND,
     REF_NAMES,
     SETTINGS_REL,
+    controller_gears,
+    gains_slots,
 )
 from drivesynth.synth.lqr.limits import full_load_curve, reserve_block, torque_limits
 from drivesynth.synth.lqr.model import closed_loop_matrix, kalman_design, lqr_design_model, lqr_weights, shuffle_model
@@ -109,7 +111,6 @@ from drivesynth.synth.lqr.settings import (
 )
 
 __all__ = [
-    "CONTROLLER_GEARS",
     "CONTROLLER_STATES",
     "DESIGN_STATES",
     "ESTIMATOR_STATES",
@@ -146,4 +147,6 @@ __all__ = [
     "shuffle_model",
     "shuffle_of",
     "torque_limits",
+    "controller_gears",
+    "gains_slots",
 ]

@@ -8,16 +8,18 @@ import numpy as np
 from drivesynth.base.errors import InputError
 from drivesynth.reduction import reduce
 from drivesynth.spec.plan import GAINS_FORMAT
+from drivesynth.synth.common.settings import settings_source
 from drivesynth.synth.gains import vehicle_block
 from drivesynth.synth.lqr.law import controller_matrices, passthrough_matrices
 from drivesynth.synth.lqr.layout import (
-    CONTROLLER_GEARS,
     CONTROLLER_STATES,
     DESIGN_STATES,
     ESTIMATOR_STATES,
     INPUT_NAMES,
     KIND,
     REF_NAMES,
+    SETTINGS_REL,
+    controller_gears,
 )
 from drivesynth.synth.lqr.limits import full_load_curve, reserve_block, torque_limits
 from drivesynth.synth.lqr.model import closed_loop_matrix, kalman_design, lqr_design_model, lqr_weights
@@ -42,14 +44,17 @@ def design(veh, settings=None, rm=None) -> dict:
     -------
     dict
         The gain-file content: limits [N m], ``dt`` [s], the plant constants, per designed gear
-        (:func:`gear_design`) and the pass-through law of the other gear slots.
+        (:func:`gear_design`) and the pass-through law of the other gear slots (-1, 0, 1..N of ``veh``).
 
     Raises
     ------
     InputError
-        On bad limits, an H_m of another vehicle or a closed loop that is not stable.
+        On bad limits, an H_m of another vehicle or a closed loop that is not stable; SpecError (one line
+        naming the key and the vehicle's gear count) for a design gear the vehicle lacks or a per-gear list
+        with not one entry per forward gear.
     """
     st = coerce_settings(settings)
+    st.check_vehicle(veh, settings_source(settings, SETTINGS_REL, "lqr settings"))
     dt = st.design.dt
     u_min, u_max, how = torque_limits(veh, st)
     if rm is None:
@@ -62,14 +67,14 @@ def design(veh, settings=None, rm=None) -> dict:
         "format": GAINS_FORMAT, "kind": KIND, "name": st.design.name, "vehicle": vehicle_block(veh),
         "settings": st.model_dump(mode="json"), "dt": dt,
         "u_min": u_min, "u_max": u_max, "limits": how, "u_max_curve": full_load_curve(veh, st),
-        "tip_out_reserve": reserve_block(st, u_min, {g: gm["ratio"] for g, gm in gears.items()}),
+        "tip_out_reserve": reserve_block(st, u_min, {g: gm["ratio"] for g, gm in gears.items()}, veh.n_gears),
         "ref_names": list(REF_NAMES), "inputs": list(INPUT_NAMES), "outputs": ["T_e"],
         "controller_states": list(CONTROLLER_STATES),
         "plant": {"model": "H_m", "b_method": st.design.b_method, "J_1": rm.J_1, "J_v_eq": rm.J_v_eq,
                   "b_e": rm.b_e, "B_p": rm.B_p, "b_v_eq": rm.b_v_eq, "T_offset": rm.T_offset,
                   "T_roll": rm.T_roll, "air_coef": rm.air_coef, "v_eps": rm.v_eps},
         "gears": gears,
-        "passthrough": {"gears": [g for g in CONTROLLER_GEARS if str(g) not in gears], **pt},
+        "passthrough": {"gears": [g for g in controller_gears(veh.n_gears) if str(g) not in gears], **pt},
     }
 
 
@@ -81,7 +86,7 @@ def gear_design(rm, g: int, st: LqrSettings) -> dict:
     rm : ReducedModel
         H_m of the vehicle.
     g : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     st : LqrSettings
         The design settings.
 

@@ -8,9 +8,9 @@ from drivesynth.base.errors import InputError
 from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed.params import build_params
 from drivesynth.sim.context import input_schedule
-from drivesynth.sim.controllers import N_GEARS, LinearController
+from drivesynth.sim.controllers import LinearController
 from drivesynth.sim.initial import initial_state
-from drivesynth.synth.lqr.layout import CONTROLLER_GEARS, CONTROLLER_STATES, KIND, REF_NAMES
+from drivesynth.synth.lqr.layout import CONTROLLER_STATES, KIND, REF_NAMES, gains_slots
 
 __all__ = ["LqrController", "controller_from_gains", "initial_controller_state", "prime"]
 
@@ -91,6 +91,7 @@ def prime(ctrl, veh, scen):
     LqrController
         ``ctrl``, reset to its new ``x0``.
     """
+    scen = scen.resolved(veh)        # inputs stated relative to the vehicle: the simulated one's numbers
     u = input_schedule(scen)
     x, _, _ = initial_state(veh, build_params(veh), scen, u[0])
     y0 = np.array([x[L.OMEGA_E], x[L.OMEGA_V]])
@@ -100,14 +101,17 @@ def prime(ctrl, veh, scen):
 
 
 def _read_gains(data: dict) -> dict:
-    """The matrix stacks (one per gear slot -1..5), limits and start data of an LQR gain file."""
+    """The matrix stacks (one per gear slot -1, 0, 1..N of the vehicle designed for: the file's designed and
+    pass-through gears), limits and start data of an LQR gain file."""
     gears = data["gears"]
     pt = data["passthrough"]
     n = len(CONTROLLER_STATES)
-    stacks = {"A": np.zeros((N_GEARS, n, n)), "B": np.zeros((N_GEARS, n, 4)),
-              "C": np.zeros((N_GEARS, 1, n)), "D": np.zeros((N_GEARS, 1, 4)), "E": np.zeros((N_GEARS, n))}
+    slots = gains_slots(data)
+    k = len(slots)
+    stacks = {"A": np.zeros((k, n, n)), "B": np.zeros((k, n, 4)),
+              "C": np.zeros((k, 1, n)), "D": np.zeros((k, 1, 4)), "E": np.zeros((k, n))}
     shapes = {"A": (n, n), "B": (n, 4), "C": (1, n), "D": (1, 4), "E": (n,)}
-    for g in CONTROLLER_GEARS:
+    for g in slots:
         src_m = gears[str(g)]["controller"] if str(g) in gears else pt
         for key, shp in shapes.items():
             M = np.asarray(src_m[key], float)
@@ -143,7 +147,7 @@ def controller_from_gains(data: dict) -> LqrController:
     Returns
     -------
     LqrController
-        The law for gears -1..5, its limits [N m], sample time [s] and tip-out reserve.
+        The law for the gear slots -1, 0, 1..N, its limits [N m], sample time [s] and tip-out reserve.
 
     Raises
     ------

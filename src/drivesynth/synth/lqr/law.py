@@ -26,7 +26,7 @@ def controller_matrices(rm, gear: int, K: np.ndarray, kf: dict, st: LqrSettings)
     rm : ReducedModel
         H_m of the vehicle.
     gear : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     K : ndarray, (1, 3)
         The LQR gain on z = (eps [rad], s [rad/s], x_i [N m s]), dT = -K z [N m].
     kf : dict

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivesynth.sim.controllers import N_GEARS
+from drivesynth.spec.gears import gear_slots
 
-__all__ = ["CONTROLLER_GEARS", "CONTROLLER_STATES", "DESIGN_STATES", "ESTIMATOR_STATES", "GAINS_REL", "INPUT_NAMES",
-           "KIND", "REF_NAMES", "SETTINGS_REL"]
+__all__ = ["CONTROLLER_STATES", "DESIGN_STATES", "ESTIMATOR_STATES", "GAINS_REL", "INPUT_NAMES",
+           "KIND", "REF_NAMES", "SETTINGS_REL", "controller_gears", "gains_slots"]
 
 KIND = "lqr"
 SETTINGS_REL = Path("controllers") / "settings" / "lqr.toml"
@@ -22,5 +22,16 @@ ESTIMATOR_STATES = ("alpha_t", "omega_e", "omega_v", "T_load")
 CONTROLLER_STATES = ESTIMATOR_STATES + ("x_u",)
 #: the LQR design model's state z
 DESIGN_STATES = ("eps", "s", "x_i")
-#: the gear slots of a gear-scheduled controller, -1 (reverse), 0 (neutral), 1..5; slot index = gear + 1
-CONTROLLER_GEARS = tuple(range(-1, N_GEARS - 1))
+
+
+def controller_gears(n_gears: int) -> tuple[int, ...]:
+    """The gear slots of a gear-scheduled controller for a vehicle with ``n_gears`` forward gears: -1 (reverse),
+    0 (neutral), 1..N; slot index = gear + 1."""
+    return gear_slots(n_gears)
+
+
+def gains_slots(content: dict) -> tuple[int, ...]:
+    """The gear slots of an LQR gain file: its designed gears and its pass-through gears together
+    (-1, 0, 1..N of the vehicle it was designed for)."""
+    gears = [int(g) for g in content["gears"]] + [int(g) for g in content["passthrough"]["gears"]]
+    return controller_gears(max([1, *gears]))

@@ -89,7 +89,7 @@ def torque_limits(veh, st: LqrSettings, source: str = "settings") -> tuple[float
     return lo, hi, {"u_min": how_lo, "u_max": how_hi}
 
 
-def reserve_block(st: LqrSettings, floor: float, ratios: dict) -> dict | None:
+def reserve_block(st: LqrSettings, floor: float, ratios: dict, n_gears: int | None = None) -> dict | None:
     """The tip-out reserve of the gain file.
 
     Parameters
@@ -100,12 +100,15 @@ def reserve_block(st: LqrSettings, floor: float, ratios: dict) -> dict | None:
         The lower torque limit the reserve sits above [N m].
     ratios : dict
         Designed gear -> overall ratio [-].
+    n_gears : int, optional
+        The vehicle's number of forward gears: ``reserve_by_gear`` has one entry per gear slot -1, 0, 1..N
+        (default: up to the highest designed gear).
 
     Returns
     -------
     dict or None
-        ``floor``, ``tau``, ``reserve_by_gear`` (engine side, gears -1..5) and ``reserve_wheel`` [N m];
-        None when the reserve is off.
+        ``floor``, ``tau``, ``reserve_by_gear`` (engine side, gear slots -1, 0, 1..N) and ``reserve_wheel``
+        [N m]; None when the reserve is off.
     """
-    block = st.limits.reserve_shaping(floor, ratios)
+    block = st.limits.reserve_shaping(floor, ratios, n_gears)
     return None if block is None else {**block, "reserve_wheel": float(st.limits.tip_out_reserve)}

@@ -24,7 +24,7 @@ def shuffle_model(rm, gear: int) -> tuple[np.ndarray, np.ndarray, dict]:
     rm : ReducedModel
         H_m of the vehicle.
     gear : int
-        The forward gear 1..5.
+        The forward gear 1..N.
 
     Returns
     -------
@@ -62,7 +62,7 @@ def lqr_design_model(rm, gear: int, dt: float):
     rm : ReducedModel
         H_m of the vehicle.
     gear : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     dt : float
         The sample time [s].
 
@@ -99,7 +99,7 @@ def lqr_weights(st: LqrSettings, k: float, b: float, gear: int) -> tuple[np.ndar
     b : float
         The gear's shaft damping [N m s/rad].
     gear : int
-        The forward gear 1..5 whose maxima apply (a maximum given as five values has one per gear).
+        The forward gear 1..N whose maxima apply (a maximum given as a list has one per forward gear).
 
     Returns
     -------
@@ -132,7 +132,7 @@ def kalman_design(rm, gear: int, st: LqrSettings) -> dict:
     rm : ReducedModel
         H_m of the vehicle.
     gear : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     st : LqrSettings
         The design settings (``design.dt`` [s], [kalman]).
 
@@ -168,7 +168,7 @@ def closed_loop_matrix(rm, gear: int, ctrl: dict, dt: float) -> np.ndarray:
     rm : ReducedModel
         H_m of the vehicle.
     gear : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     ctrl : dict
         The law's matrices ``A``, ``B``, ``C``, ``D``, ``E`` in this gear.
     dt : float

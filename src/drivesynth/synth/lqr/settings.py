@@ -10,6 +10,7 @@ import numpy as np
 from pydantic import AfterValidator, Field, model_validator
 
 from drivesynth.spec.common import Num, Pos, SpecModel, Str, problem
+from drivesynth.spec.gears import check_gears, check_per_gear, per_gear_value
 from drivesynth.synth.common.settings import TipOutReserveSettings, as_settings, load_settings_file
 from drivesynth.synth.common.settings import default_settings_path as kind_settings_path
 from drivesynth.synth.lqr.layout import SETTINGS_REL
@@ -17,7 +18,8 @@ from drivesynth.synth.lqr.layout import SETTINGS_REL
 __all__ = ["BRYSON_KEYS", "DesignSection", "KalmanSection", "LimitsSection", "LqrSection", "LqrSettings", "PerGear",
            "coerce_settings", "default_settings_path", "load_settings", "load_settings_lqr"]
 
-GearNum = Annotated[int, Field(ge=1, le=5, strict=True)]
+#: a forward gear (1..N: :meth:`LqrSettings.check_vehicle` checks it against the vehicle designed for)
+GearNum = Annotated[int, Field(ge=1, strict=True)]
 
 
 class DesignSection(SpecModel):
@@ -26,7 +28,7 @@ class DesignSection(SpecModel):
     name: Str = Field(description="the design name written to the gain file")
     dt: Annotated[Pos, Field(le=1.0)] = Field(description="the controller sample time in s")
     gears: Annotated[tuple[GearNum, ...], Field(min_length=1)] = Field(
-        description="the forward gears (1..5) to design an LQR for")
+        description="the forward gears (1..N of the vehicle) to design an LQR for")
     b_method: Literal["lsq", "decay"] = Field(description="the identification method of H_m's b_i")
 
     @model_validator(mode="after")
@@ -42,36 +44,37 @@ def _positive(v) -> bool:
 
 
 def _per_gear(v):
-    """A Bryson maximum: one positive number for every gear, or a list of five (gears 1..5)."""
+    """A Bryson maximum: one positive number for every gear, or a list of them, one per forward gear (its
+    length is checked against the vehicle designed for, :meth:`LqrSettings.check_vehicle`)."""
     if _positive(v):
         return float(v)
-    if isinstance(v, (list, tuple)) and len(v) == 5:
+    if isinstance(v, (list, tuple)) and len(v) >= 1:
         for i, x in enumerate(v):
             if not _positive(x):
-                raise problem("must be a positive number", "give {desc} as five positive numbers", got=x, key=i)
+                raise problem("must be a positive number", "give {desc} as positive numbers", got=x, key=i)
         return tuple(float(x) for x in v)
-    raise problem("must be a positive number or a list of five (gears 1..5)",
-                  "give {desc} as one positive number or five", got=v)
+    raise problem("must be a positive number or a list of them, one per forward gear",
+                  "give {desc} as one positive number, or one per forward gear of the vehicle", got=v)
 
 
-#: a Bryson maximum: one value for every gear, or five (gears 1..5)
+#: a Bryson maximum: one value for every gear, or one per forward gear 1..N of the vehicle
 PerGear = Annotated[Any, AfterValidator(_per_gear)]
 
-#: the Bryson maxima of [lqr], each one value or one per gear 1..5
+#: the Bryson maxima of [lqr], each one value or one per forward gear 1..N
 BRYSON_KEYS = ("twist_rate_max", "error_max", "integral_max", "torque_max")
 
 
 class LqrSection(SpecModel):
-    """[lqr]: Bryson maxima (weight = 1 / max^2), each one value for every gear or five (gears 1..5)."""
+    """[lqr]: Bryson maxima (weight = 1 / max^2), each one value for every gear or one per forward gear 1..N."""
 
     twist_rate_max: PerGear = Field(
-        description="the acceptable twist rate omega_e/r - omega_v in rad/s (one value or five, gears 1..5)")
+        description="the acceptable twist rate omega_e/r - omega_v in rad/s (one value, or one per forward gear)")
     error_max: PerGear = Field(
-        description="the acceptable wheel-torque tracking error in N m (one value or five, gears 1..5)")
+        description="the acceptable wheel-torque tracking error in N m (one value, or one per forward gear)")
     integral_max: PerGear = Field(
-        description="the acceptable integral of the tracking error in N m s (one value or five, gears 1..5)")
+        description="the acceptable integral of the tracking error in N m s (one value, or one per forward gear)")
     torque_max: PerGear = Field(
-        description="the acceptable engine-torque correction in N m (one value or five, gears 1..5)")
+        description="the acceptable engine-torque correction in N m (one value, or one per forward gear)")
     anti_windup: Annotated[Num, Field(ge=0.0, le=1.0)] = Field(
         description="the anti-windup conditioning gain of the integrator (0 to 1)")
 
@@ -81,18 +84,14 @@ class LqrSection(SpecModel):
         Parameters
         ----------
         gear : int
-            The forward gear 1..5.
+            The forward gear 1..N.
 
         Returns
         -------
         dict
             ``twist_rate_max`` [rad/s], ``error_max`` [N m], ``integral_max`` [N m s], ``torque_max`` [N m].
         """
-        out = {}
-        for key in BRYSON_KEYS:
-            v = getattr(self, key)
-            out[key] = float(v[gear - 1]) if isinstance(v, tuple) else float(v)
-        return out
+        return {key: per_gear_value(getattr(self, key), gear) for key in BRYSON_KEYS}
 
 
 class KalmanSection(SpecModel):
@@ -136,6 +135,26 @@ class LqrSettings(SpecModel):
     lqr: LqrSection = Field(description="the [lqr] table")
     kalman: KalmanSection = Field(description="the [kalman] table")
     limits: LimitsSection = Field(description="the [limits] table")
+
+    def check_vehicle(self, vehicle, source: str) -> None:
+        """The settings against the vehicle designed for: every design gear one of its forward gears, every
+        per-gear list of [lqr] one entry per forward gear.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle.
+        source : str
+            The settings file, for the messages.
+
+        Raises
+        ------
+        SpecError
+            One line naming the key, the vehicle's gear count and the fix.
+        """
+        check_gears(self.design.gears, vehicle, source, "design.gears", forward_only=True)
+        for key in BRYSON_KEYS:
+            check_per_gear(getattr(self.lqr, key), vehicle, source, f"lqr.{key}")
 
 
 def default_settings_path() -> Path:

@@ -29,7 +29,8 @@ inputs, everything in the scaled units of the settings' [scaling] table:
     w_T ((T_sma,k - T_ref) / (r s_T))^2 + w_s ((omega_e,k - r omega_v,k) / s_s)^2      (x w_N at k = N)
   + w_d ((T_e,k - T_d) / s_T)^2 + w_m ((T_e,k - T_e,k-1) / s_T)^2,  T_e,-1 = the applied torque.
 
-w_s may be given per gear (``weights.twist_rate``, a list for gears 1..5): referred to the engine
+w_s may be given per gear (``weights.twist_rate``, a list with one per forward gear 1..N of the vehicle,
+checked against it at design): referred to the engine
 side, one weight weighs a wheel-side twist rate with r^2, i.e. 14 / 26 times less in 4th / 5th than
 in 1st on the default car.
 

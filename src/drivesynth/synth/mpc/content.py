@@ -14,7 +14,7 @@ from drivesynth.synth.common.discrete import zoh
 from drivesynth.synth.common.kalman import estimator_model, steady_state_gain
 from drivesynth.synth.common.limits import full_load_table, torque_floor_table
 from drivesynth.synth.common.reference import shaft_reference_coefficients
-from drivesynth.synth.common.settings import as_settings
+from drivesynth.synth.common.settings import as_settings, settings_source
 from drivesynth.synth.gains import vehicle_block
 from drivesynth.synth.mpc.layout import DEFAULT_SETTINGS_REL, KIND
 from drivesynth.synth.mpc.qp import GearQP
@@ -75,7 +75,7 @@ def gear_content(rm, g: int, s: MPCSettings) -> dict:
     rm : ReducedModel
         H_m of the vehicle.
     g : int
-        The forward gear 1..5.
+        The forward gear 1..N.
     s : MPCSettings
         The design settings.
 
@@ -169,6 +169,7 @@ def design(veh, settings: MPCSettings, name: str = "mpc_default") -> dict:
         and ``dt`` [s].
     """
     s = as_settings(MPCSettings, settings, DEFAULT_SETTINGS_REL, source="<settings>")
+    s.check_vehicle(veh, settings_source(settings, DEFAULT_SETTINGS_REL, "mpc settings"))
     rm = reduce(veh)
     dt = s.horizon.dt
     limits = limits_block(veh, s)

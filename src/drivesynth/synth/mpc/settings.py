@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 from pydantic import BeforeValidator, Field, model_validator
 
 from drivesynth.spec.common import Bool, Int, NonNeg, Num, Pos, SpecModel, problem, validate_model
+from drivesynth.spec.gears import check_gears, check_per_gear
 from drivesynth.synth.common.settings import TipOutReserveSettings, load_settings_file
 from drivesynth.synth.common.settings import default_settings_path as kind_settings_path
 from drivesynth.synth.mpc.layout import DEFAULT_SETTINGS_REL
@@ -36,17 +37,18 @@ class Weights(SpecModel):
 
     shaft_torque: NonNeg = Field(description="the weight of the shaft-torque tracking term")
     twist_rate: Annotated[tuple[NonNeg, ...], BeforeValidator(_one_or_list)] = Field(
-        description="the weight of the twist-rate (shuffle) term: one number, or a list of 5, one per gear 1..5")
+        description="the weight of the twist-rate (shuffle) term: one number, or a list, one per forward gear 1..N "
+                    "of the vehicle")
     demand: NonNeg = Field(description="the weight of the engine torque against the demand")
     move: NonNeg = Field(description="the weight of the torque moves")
     terminal: NonNeg = Field(description="the factor on the output terms of the last step")
 
     @model_validator(mode="after")
     def _some_output(self):
-        if len(self.twist_rate) not in (1, 5):
-            raise problem(f"has {len(self.twist_rate)} entries", "give one number, or a list of 5 (gears 1..5)",
+        if not self.twist_rate:
+            raise problem("has no entries", "give one number, or a list with one per forward gear of the vehicle",
                           got=self.twist_rate, key="twist_rate")
-        for g in range(1, 6):
+        for g in range(1, len(self.twist_rate) + 1):
             if self.shaft_torque + self.twist_rate_of(g) <= 0.0:
                 raise problem(f"shaft_torque and twist_rate are both 0 (gear {g}): the MPC would not act on the "
                               "driveline", "give shaft_torque or twist_rate a positive weight", got=self.twist_rate,
@@ -54,7 +56,7 @@ class Weights(SpecModel):
         return self
 
     def twist_rate_of(self, gear: int) -> float:
-        """The twist-rate weight of forward gear ``gear`` (1..5)."""
+        """The twist-rate weight of forward gear ``gear`` (1..N; one number applies to every gear)."""
         w = self.twist_rate
         return float(w[0] if len(w) == 1 else w[int(gear) - 1])
 
@@ -63,7 +65,8 @@ class Limits(TipOutReserveSettings):
     """[limits]: the gears with an MPC, the engine-torque bounds and rate, the clutch hand-over and the
     tip-out reserve."""
 
-    gears: tuple[Int, ...] = Field(description="the gears with an MPC, a list of distinct gears 1..5")
+    gears: tuple[Int, ...] = Field(description="the gears with an MPC, a list of distinct forward gears 1..N of the "
+                                               "vehicle")
     lower_bound: Literal["closed_throttle", "minus_friction"] = Field(
         description='the lower engine-torque bound, "closed_throttle" or "minus_friction"')
     t_engine: Num = Field(description="the engine temperature in degC of the friction floor")
@@ -77,12 +80,12 @@ class Limits(TipOutReserveSettings):
     @model_validator(mode="after")
     def _gears(self):
         if not self.gears:
-            raise problem("is empty", "list at least one gear, e.g. gears = [1, 2, 3, 4, 5]", got=self.gears,
-                          key="gears")
+            raise problem("is empty", "list at least one forward gear of the vehicle, e.g. gears = [1, 2, 3]",
+                          got=self.gears, key="gears")
         for g in self.gears:
-            if g not in (1, 2, 3, 4, 5):
-                raise problem(f"gear {g} has no MPC (forward gears 1..5 only)",
-                              "list forward gears 1..5 only; neutral and reverse pass the demand through",
+            if g < 1:
+                raise problem(f"gear {g} has no MPC (forward gears only)",
+                              "list forward gears 1..N only; neutral and reverse pass the demand through",
                               got=self.gears, key="gears")
         if self.release_speed < self.slip_speed:
             raise problem("is below slip_speed (the hysteresis would run backwards)",
@@ -161,6 +164,26 @@ class MPCSettings(SpecModel):
     backlash: Backlash = Field(description="the [backlash] table")
     friction: Friction = Field(default_factory=Friction, description="the [friction] table")
     osqp: OSQPSettings = Field(description="the [osqp] table")
+
+    def check_vehicle(self, vehicle, source: str) -> None:
+        """The settings against the vehicle designed for: every MPC gear one of its forward gears, a list of
+        twist-rate weights one entry per forward gear.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle.
+        source : str
+            The settings file, for the messages.
+
+        Raises
+        ------
+        SpecError
+            One line naming the key, the vehicle's gear count and the fix.
+        """
+        check_gears(self.limits.gears, vehicle, source, "limits.gears", forward_only=True)
+        w = self.weights.twist_rate
+        check_per_gear(w[0] if len(w) == 1 else w, vehicle, source, "weights.twist_rate", "weight")
 
 
 def default_settings_path() -> Path:

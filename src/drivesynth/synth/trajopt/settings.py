@@ -3,6 +3,13 @@
 A shift's settings (:class:`ShiftSettings`) and a launch's (:class:`LaunchSettings`) share the
 [limits], [grid], [solver] and [tracking] tables; they differ in [design] (a shift names its variant
 of Sec. 1.3) and [condition] (the shift's gears, speed and torques; the launch's gear and idle speed).
+
+Numbers that are properties of the car may be stated relative to it (:mod:`drivesynth.spec.relative`):
+the launch's start speed as a fraction of the idle speed (``omega_e_start = { of_idle = 1.0 }``), the
+engine torques of [condition] and ``limits.T_e_min`` as fractions of the peak of the full-load curve
+(``{ of_full_load = f }``).  :func:`settings_for_vehicle` resolves them against the vehicle designed
+for; the designs and the gain file's ``settings`` see SI numbers only, so a gain file is stale exactly
+when the numbers its design used change (the settings' resolved values, or the vehicle's spec hash).
 """
 
 from __future__ import annotations
@@ -12,30 +19,30 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from drivesynth.base.errors import InputError, SpecError
 from drivesynth.spec.common import (
     Int,
     Num,
     Pos,
     SpecDocument,
-    SpecModel,
     Str,
-    listing,
     problem,
     read_toml,
-    repo_root,
+    spec_error,
 )
+from drivesynth.spec.gears import check_gear
+from drivesynth.spec.relative import OfFullLoad, OfIdle, RelativeAware, relative, resolve
+from drivesynth.synth.common.settings import settings_file
 
 __all__ = [
     "SETTINGS_REL", "DesignSection", "ShiftDesign", "ShiftCondition", "LaunchCondition", "Limits", "Grid",
     "SolverSection", "Tracking", "ShiftSettings", "LaunchSettings", "load_shift_settings",
-    "load_launch_settings", "settings_with",
+    "load_launch_settings", "settings_for_vehicle", "settings_with",
 ]
 
 SETTINGS_REL = Path("controllers") / "settings"
 
 
-class DesignSection(SpecModel):
+class DesignSection(RelativeAware):
     """[design]"""
 
     name: Str = Field(description="the gain file's name")
@@ -51,14 +58,18 @@ class ShiftDesign(DesignSection):
         description='the shift strategy of Sec. 1.3: "no_clutch" (engine-speed sync in neutral) or "clutch"')
 
 
-class ShiftCondition(SpecModel):
+class ShiftCondition(RelativeAware):
     """[condition] of a shift"""
 
-    from_gear: Annotated[Int, Field(ge=1, le=5)] = Field(description="the gear engaged before the shift (1..5)")
-    to_gear: Annotated[Int, Field(ge=1, le=5)] = Field(description="the gear engaged after the shift (1..5)")
+    from_gear: Annotated[Int, Field(ge=1)] = Field(
+        description="the gear engaged before the shift (a forward gear 1..N of the vehicle)")
+    to_gear: Annotated[Int, Field(ge=1)] = Field(
+        description="the gear engaged after the shift (a forward gear 1..N of the vehicle)")
     speed_kmh: Pos = Field(description="the vehicle speed in km/h when the shift starts")
-    T_e_before: Num = Field(description="the steady engine torque in N m before the shift")
-    T_e_after: Num = Field(description="the engine torque in N m demanded after the shift")
+    T_e_before: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        description="the steady engine torque in N m before the shift, or { of_full_load = f }")
+    T_e_after: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        description="the engine torque in N m demanded after the shift, or { of_full_load = f }")
     slope: Annotated[Num, Field(ge=-30, le=30)] = Field(description="the road slope in percent")
     t_engine: Annotated[Num, Field(ge=-40, le=150)] = Field(
         description="the engine temperature in degC of the replay scenario")
@@ -69,17 +80,19 @@ class ShiftCondition(SpecModel):
     @model_validator(mode="after")
     def _cross(self):
         if self.to_gear == self.from_gear:
-            raise problem("must differ from from_gear", "give the gear to shift to (1..5), not the current one",
+            raise problem("must differ from from_gear", "give the gear to shift to (1..N), not the current one",
                           got=self.to_gear, key="to_gear")
         return self
 
 
-class LaunchCondition(SpecModel):
+class LaunchCondition(RelativeAware):
     """[condition] of a launch"""
 
-    gear: Annotated[Int, Field(ge=1, le=5)] = Field(description="the launch gear (1..5)")
-    omega_e_start: Pos = Field(description="the engine speed in rad/s before the launch (idle)")
-    T_e_after: Num = Field(description="the engine torque in N m demanded after lock-up")
+    gear: Annotated[Int, Field(ge=1)] = Field(description="the launch gear (a forward gear 1..N of the vehicle)")
+    omega_e_start: relative(Pos, OfIdle) = Field(  # type: ignore[valid-type]
+        description="the engine speed in rad/s before the launch (at least idle), or { of_idle = f }")
+    T_e_after: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        description="the engine torque in N m demanded after lock-up, or { of_full_load = f }")
     slope: Annotated[Num, Field(ge=-30, le=30)] = Field(description="the road slope in percent")
     t_engine: Annotated[Num, Field(ge=-40, le=150)] = Field(
         description="the engine temperature in degC of the replay scenario")
@@ -88,11 +101,12 @@ class LaunchCondition(SpecModel):
     t_after: Pos = Field(description="the time in s after the launch ends (a multiple of dt)")
 
 
-class Limits(SpecModel):
+class Limits(RelativeAware):
     """[limits]"""
 
     jerk_max: Pos = Field(description="the jerk limit |d a_vehicle/dt| in m/s^3")
-    T_e_min: Num = Field(description="the smallest engine torque in N m (closed throttle: 0)")
+    T_e_min: relative(Num, OfFullLoad) = Field(  # type: ignore[valid-type]
+        description="the smallest engine torque in N m (closed throttle: 0), or { of_full_load = f }")
     T_e_rate_max: Pos = Field(description="the engine-torque rate limit in N m/s")
     P_rate_max: Pos = Field(description="the clutch-pressure rate limit in Pa/s")
     omega_e_min_factor: Annotated[Num, Field(gt=0, lt=1)] = Field(
@@ -117,7 +131,7 @@ class Limits(SpecModel):
         return self
 
 
-class Grid(SpecModel):
+class Grid(RelativeAware):
     """[grid]"""
 
     intervals: Annotated[Int, Field(ge=4, le=200)] = Field(description="the shooting intervals per phase (4..200)")
@@ -125,7 +139,7 @@ class Grid(SpecModel):
     smoothing: Annotated[Num, Field(ge=0)] = Field(description="the weight of the squared input rates (>= 0)")
 
 
-class SolverSection(SpecModel):
+class SolverSection(RelativeAware):
     """[solver]"""
 
     name: Literal["ipopt"] = Field(description='the NLP solver: "ipopt" (bundled with CasADi)')
@@ -134,7 +148,7 @@ class SolverSection(SpecModel):
     max_iter: Annotated[Int, Field(ge=1)] = Field(description="the iteration limit")
 
 
-class Tracking(SpecModel):
+class Tracking(RelativeAware):
     """[tracking]"""
 
     K_twist: Annotated[Num, Field(ge=0)] = Field(description="the twist-rate gain in N m s/rad (clutch Close, in gear)")
@@ -172,6 +186,11 @@ class ShiftSettings(SpecDocument):
         _require_multiple(self, "t_after", self.design.dt, "the time after the shift")
         return self
 
+    def check_vehicle(self, vehicle, source: str) -> None:
+        """Both gears of the shift against the vehicle's forward gears (SpecError naming the key, one line)."""
+        for key in ("from_gear", "to_gear"):
+            check_gear(getattr(self.condition, key), vehicle, source, f"condition.{key}", forward_only=True)
+
 
 class LaunchSettings(SpecDocument):
     """controllers/settings/launch.toml, validated."""
@@ -189,19 +208,13 @@ class LaunchSettings(SpecDocument):
         _require_multiple(self, "t_after", self.design.dt, "the time after the launch")
         return self
 
+    def check_vehicle(self, vehicle, source: str) -> None:
+        """The launch gear against the vehicle's forward gears (SpecError naming the key, one line)."""
+        check_gear(self.condition.gear, vehicle, source, "condition.gear", forward_only=True)
+
 
 def _settings_path(kind: str, path) -> Path:
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise SpecError(f"{p}: (file): settings file not found; fix: check the path ({listing(p.parent)}) or use "
-                            f"the default controllers/settings/{kind}.toml")
-        return p
-    root = repo_root()
-    if root is None:
-        raise InputError(f"settings: cannot locate controllers/settings/{kind}.toml; fix: pass --settings "
-                         "or set DRIVESYNTH_ROOT to the repository")
-    return root / SETTINGS_REL / f"{kind}.toml"
+    return settings_file(path, SETTINGS_REL / f"{kind}.toml")
 
 
 def load_shift_settings(path=None) -> ShiftSettings:
@@ -247,6 +260,38 @@ def load_launch_settings(path=None) -> LaunchSettings:
     """
     p = _settings_path("launch", path)
     return LaunchSettings.from_dict(read_toml(p), source=p)
+
+
+def settings_for_vehicle(settings, veh):
+    """The settings in SI numbers for the vehicle ``veh`` (relative values resolved), checked against it.
+
+    Parameters
+    ----------
+    settings : ShiftSettings or LaunchSettings
+        The validated settings (numbers in SI units or relative to the vehicle).
+    veh : Vehicle
+        The vehicle designed for (the spec vehicle; its idle speed and full-load curve).
+
+    Returns
+    -------
+    ShiftSettings or LaunchSettings
+        ``settings`` itself when nothing is relative, else a copy with SI numbers (same ``source``).
+
+    Raises
+    ------
+    SpecError
+        If a gear of the condition is not a forward gear of the vehicle, a launch starts below the
+        vehicle's idle speed (a running engine stalls below it), or a resolved number breaks its bound.
+    """
+    settings.check_vehicle(veh, str(settings.source))
+    st = resolve(settings, veh)
+    cond = st.condition
+    if isinstance(cond, LaunchCondition) and cond.omega_e_start < veh.engine.idle_speed:
+        raise spec_error(settings.source, "condition.omega_e_start",
+                         f"is below the idle speed of vehicle {veh.meta.name} (engine.idle_speed = "
+                         f"{veh.engine.idle_speed:g} rad/s): the engine stalls there", cond.omega_e_start,
+                         "start the launch at or above idle, e.g. omega_e_start = { of_idle = 1.0 }")
+    return st
 
 
 def settings_with(settings, changes: dict, source: str = "<memory>"):

@@ -20,6 +20,7 @@ import numpy as np
 
 from drivesynth.base.errors import InputError
 from drivesynth.spec.common import validate_model
+from drivesynth.spec.relative import resolve
 from drivesynth.synth.trajopt.flow import (
     WAIT_ENDS,
     Phase,
@@ -32,6 +33,7 @@ from drivesynth.synth.trajopt.flow import (
 )
 from drivesynth.synth.trajopt.hm import design_vehicle, hm_numbers, quasi_static_state
 from drivesynth.synth.trajopt.nlp import MultiPhaseProblem
+from drivesynth.synth.trajopt.settings import settings_for_vehicle
 
 __all__ = ["GUESS_H_MAX", "LaunchOptimizer", "ShiftOptimizer", "Solution"]
 
@@ -79,7 +81,7 @@ class _Optimizer:
 
     def __init__(self, veh, settings, rm=None):
         self.veh = veh                      # the spec vehicle (its hash goes into the gain file)
-        self.settings = settings
+        self.settings = settings = settings_for_vehicle(settings, veh)   # SI numbers of this vehicle
         dv = design_vehicle(veh, settings)
         # at another design mass H_m is reduced for that car (a given rm, reduced for veh, does not apply)
         self.hm = hm_numbers(dv, rm if dv is veh else None)
@@ -140,7 +142,7 @@ class _Optimizer:
         if isinstance(cond, dict):          # changed keys of the settings' [condition]
             data = self.settings.condition.model_dump(mode="json")
             data.update(cond)
-            cond = validate_model(type(self.settings.condition), data, "condition")
+            cond = resolve(validate_model(type(self.settings.condition), data, "condition"), self.veh, "condition")
         x0, t_slope = self.initial_state(cond)
         self.precheck(cond, x0, t_slope)
         use_warm = (self.last is not None) if warm is None else bool(warm)
