@@ -265,7 +265,7 @@ def test_misspelt_campaign_name(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     refused(capsys, tmp_path, ["verify", "cii", "--out", tmp_path / "out"],
             "no such campaign file or campaign name", "did you mean ci?",
-            f"folder {SHIPPED / 'verification' / 'campaigns'} holds ci, default, shift_clutch (shipped with "
+            f"folder {SHIPPED / 'verification' / 'campaigns'} holds c_segment_diesel_ci, ci, default, shift_clutch (shipped with "
             "drivesynth)")
 
 
@@ -288,7 +288,7 @@ def test_missing_gain_file_lists_the_gain_files(tmp_path, capsys):
     refused(capsys, tmp_path, ["check", camp], "controllers.lqr: gain file not found",
             f"looked for {camp.parent / 'controllers/gains/lqr_defualt.json'} and "
             f"{REPO / 'controllers/gains/lqr_defualt.json'}",
-            "did you mean lqr_default.json?", "lqr_default.json, mpc_default.json")
+            "did you mean lqr_default.json?", "lqr_default.json, mpc_c_segment_diesel.json, mpc_default.json")
 
 
 def test_not_found_of_a_file_a_campaign_names(tmp_path):

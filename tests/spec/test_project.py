@@ -184,7 +184,7 @@ def test_a_design_without_out_writes_under_the_project_named_after_the_car(tmp_p
     veh = load_vehicle("car7")
     assert registry.stale_reason(out, veh) is None
     st = tmp_path / "car7" / "controllers" / "settings" / "lqr.toml"
-    st.write_text(st.read_text().replace('name = "lqr_default"', 'name = "lqr_car7_b"', 1))
+    st.write_text(st.read_text().replace('name = "lqr_car7"', 'name = "lqr_car7_b"', 1))
     assert "settings changed" in registry.stale_reason(out, veh)
     line = _one_line_error(capsys, ["verify", "ci", "--no-design"])
     assert line.startswith("drivesynth: error: controllers/gains/lqr_car7.json: gain file is out of date: its "
@@ -227,3 +227,43 @@ def test_a_stale_shipped_gain_file_is_redesigned_into_the_project_never_into_the
     assert root / "controllers/gains/lqr_default.json" in written
     assert shipped.read_bytes() == before
     assert json.loads((root / "controllers/gains/lqr_default.json").read_text())["design"]["version"] == 2
+
+
+def test_settings_for_another_gearbox_follow_its_gear_count_and_its_mass():
+    from drivesynth.spec.scaffold import settings_for
+
+    lqr = (SHIPPED / "controllers/settings/lqr.toml").read_text()
+    assert settings_for(lqr, 5) == lqr                                  # the five-speed car's own settings
+    six = tomllib.loads(settings_for(lqr, 6))
+    assert six["design"]["gears"] == [1, 2, 3, 4, 5, 6]
+    base = tomllib.loads(lqr)
+    assert six["lqr"]["error_max"] == base["lqr"]["error_max"] + base["lqr"]["error_max"][-1:]
+    four = tomllib.loads(settings_for(lqr, 4))
+    assert four["design"]["gears"] == [1, 2, 3, 4] and four["lqr"]["error_max"] == base["lqr"]["error_max"][:4]
+    launch = (SHIPPED / "controllers/settings/launch.toml").read_text()
+    m = tomllib.loads(settings_for(launch, 6, 1191.0))["design"]["M_v"]
+    assert m == {"of_M_v": pytest.approx(tomllib.loads(launch)["design"]["M_v"] / 1191.0, rel=1e-3)}
+
+
+def test_a_campaign_for_a_four_speed_car_drops_the_points_beyond_its_top_gear():
+    from drivesynth.spec.scaffold import _drop_empty_sweeps
+
+    veh = load_vehicle(SHIPPED / "specs/vehicles/default.toml")
+    four = veh.model_copy_with({"gearbox.ratios": list(veh.gearbox.ratios[:4])})
+    text = (SHIPPED / "verification/campaigns/default.toml").read_text()
+    out = tomllib.loads(_drop_empty_sweeps(campaign_for(text, "four", four, veh.body.M_v)))
+    points = [p for s in out["sweep"] for p in s.get("points", [])]
+    assert points and max(g for g, _ in points) == 4
+    assert "high_gears" in {s["name"] for s in out["sweep"]}           # its 4th-gear points stay
+    assert len(out["controllers"]["damper"]["gain"]) == 4
+
+
+def test_init_for_the_six_speed_car_takes_the_settings_and_campaign_tuned_for_it(tmp_path):
+    init_project(tmp_path / "d", vehicle="c_segment_diesel", log=lambda _: None)
+    root = tmp_path / "d"
+    assert tomllib.loads((root / MARKER).read_text())["project"]["vehicle"] == "c_segment_diesel"
+    lqr = tomllib.loads((root / "controllers/settings/lqr.toml").read_text())
+    assert lqr == tomllib.loads((SHIPPED / "controllers/settings/lqr_c_segment_diesel.toml").read_text())
+    ci = tomllib.loads((root / "verification/campaigns/ci.toml").read_text())
+    assert ci["campaign"]["name"] == "ci" and ci["falsify"]["replay"] == ["../counterexamples"]
+    assert any(p[0] == 6 for s in ci["sweep"] for p in s.get("points", []))

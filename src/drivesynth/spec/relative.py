@@ -7,6 +7,7 @@ they hold one car's numbers; written as a fraction of the vehicle's own number t
 
 * ``{ of_P_max = f }``: f times the clutch's full pressure ``clutch.P_max`` (Pa);
 * ``{ of_idle = f }``: f times the engine's idle speed ``engine.idle_speed`` (rad/s);
+* ``{ of_M_v = f }``: f times the vehicle's mass ``body.M_v`` (kg; a plan's design mass);
 * ``{ of_full_load = f }``: f times the peak of the full-load curve, the largest entry of
   ``engine.full_load_torque`` (N m): one number, not the curve at the operating speed, so that a torque
   limit or demand stays a constant of the manoeuvre.
@@ -45,6 +46,7 @@ __all__ = [
     "REFERENCES",
     "OfFullLoad",
     "OfIdle",
+    "OfMass",
     "OfPMax",
     "Reference",
     "Relative",
@@ -78,6 +80,7 @@ REFERENCES: dict[str, Reference] = {
                           lambda v: float(v.clutch.P_max)),
     "of_idle": Reference("of_idle", "engine.idle_speed", "the engine's idle speed", "rad/s",
                          lambda v: float(v.engine.idle_speed)),
+    "of_M_v": Reference("of_M_v", "body.M_v", "the vehicle's mass", "kg", lambda v: float(v.body.M_v)),
     "of_full_load": Reference("of_full_load", "max(engine.full_load_torque)",
                               "the peak of the engine's full-load curve", "N m",
                               lambda v: float(max(v.engine.full_load_torque))),
@@ -155,6 +158,13 @@ class OfIdle(Relative):
 
     RELATIVE_KEY: ClassVar[str] = "of_idle"
     of_idle: NonNeg = Field(description="the fraction of the vehicle's engine.idle_speed (>= 0)")
+
+
+class OfMass(Relative):
+    """``{ of_M_v = f }``: f times the vehicle's mass body.M_v (kg)."""
+
+    RELATIVE_KEY: ClassVar[str] = "of_M_v"
+    of_M_v: NonNeg = Field(description="the fraction of the vehicle's body.M_v (>= 0)")
 
 
 class OfFullLoad(Relative):

@@ -8,7 +8,8 @@ The project (:mod:`drivesynth.spec.project`) gets
 * ``specs/requirements/default.toml``: the shipped requirement set;
 * ``controllers/settings/*.toml``: the shipped design settings (a shipped ``<stem>_<name>.toml`` tuned for
   this car is copied in place of ``<stem>.toml``);
-* ``verification/campaigns/{ci,default}.toml``: the shipped campaigns stated for this car: its vehicle, its
+* ``verification/campaigns/{ci,default}.toml``: a shipped ``<name>_<campaign>.toml`` tuned for this car, else
+  the shipped campaigns stated for this car: its vehicle, its
   gain files ``controllers/gains/<stem>_<name>.json``, the mass ranges as fractions of its own mass, per-gear
   values and gear points for its gear count (:func:`campaign_for`);
 * ``verification/counterexamples/``: empty, for the counterexamples the searches will find;
@@ -102,16 +103,24 @@ _GEARS_LIST = re.compile(r"^(gears = )\[1, 2, 3, 4, 5\]", re.MULTILINE)
 _FIVE_LIST = re.compile(r"^([A-Za-z_]+ = )\[([-0-9.eE]+(?:, [-0-9.eE]+){4})\]", re.MULTILINE)
 
 
-def settings_for(text: str, n: int) -> str:
-    """Design settings written for the five-speed default car, stated for a gearbox of ``n`` forward gears.
+_DESIGN_MASS = re.compile(r"^(M_v = )([0-9.]+)(\s*)# kg:", re.MULTILINE)
+
+
+def settings_for(text: str, n: int, default_mass: float | None = None) -> str:
+    """Design settings written for the five-speed default car, stated for another car of ``n`` forward gears.
 
     ``gears = [1, 2, 3, 4, 5]`` becomes every forward gear; every other list of five numbers (the per-gear
     weights and limits of the LQR and the MPC) is cut to ``n`` or extended with the top gear's value (a
-    starting point to tune, said in a comment). A five-speed car's settings are returned unchanged.
+    starting point to tune, said in a comment). With ``default_mass`` (the default car's ``body.M_v``), a plan's
+    design mass ``M_v = X  # kg`` becomes the same fraction of the car's own mass (``{ of_M_v = f }``).
     """
+    out = text
+    if default_mass is not None:
+        out = _DESIGN_MASS.sub(lambda m: f"{m.group(1)}{{ of_M_v = {float(m.group(2)) / default_mass:.4g} }}"
+                               f"{m.group(3)}# fraction of the car's mass:", out)
     if n == 5:
-        return text
-    out = _GEARS_LIST.sub(lambda m: m.group(1) + "[" + ", ".join(str(g) for g in range(1, n + 1)) + "]", text)
+        return out
+    out = _GEARS_LIST.sub(lambda m: m.group(1) + "[" + ", ".join(str(g) for g in range(1, n + 1)) + "]", out)
     changed = []
 
     def five(m: re.Match) -> str:
@@ -131,6 +140,21 @@ def _drop_empty_sweeps(text: str) -> str:
     """Remove every ``[[sweep]]`` block whose points were all beyond the car's top gear."""
     blocks = re.split(r"(?m)^(?=\[\[sweep\]\])", text)
     return "".join(b for b in blocks if "\npoints = []" not in b)
+
+
+def _campaign_text(camp: str, name: str, veh: Vehicle, default_mass: float) -> str:
+    """The project's campaign ``camp``: a shipped ``<name>_<camp>.toml`` tuned for this car (renamed ``camp``,
+    replaying the project's counterexamples), else the shipped ``<camp>.toml`` stated for the car
+    (:func:`campaign_for`)."""
+    tuned = defaults_root() / CAMPAIGNS_REL / f"{name}_{camp}.toml"
+    if not tuned.is_file():
+        text = read_text(defaults_root() / CAMPAIGNS_REL / f"{camp}.toml")
+        return _drop_empty_sweeps(campaign_for(text, name, veh, default_mass))
+    text = re.sub(rf'(?m)^name = "{re.escape(name)}_{camp}"', f'name = "{camp}"', read_text(tuned), count=1)
+    if not re.search(r"(?m)^replay = ", text):
+        text = re.sub(r'(?m)^(method = "[a-z]+".*)$',
+                      r'\1\nreplay = ["../counterexamples"]   # every file there, every run', text, count=1)
+    return text
 
 
 def project_readme(name: str, veh_file: str) -> str:
@@ -160,7 +184,7 @@ A gain file is designed again whenever the car, its settings or the design code 
 """
 
 
-def _settings_files(name: str, n: int) -> dict[str, str]:
+def _settings_files(name: str, n: int, default_mass: float) -> dict[str, str]:
     """The design settings to copy: ``file name -> text``.
 
     A shipped ``<stem>_<name>.toml`` (settings tuned for this car) is copied as ``<stem>.toml``; settings tuned
@@ -175,7 +199,7 @@ def _settings_files(name: str, n: int) -> dict[str, str]:
         if any(p.stem.endswith(f"_{car}") for car in cars):
             continue
         tuned = src / f"{p.stem}_{name}.toml"
-        text = read_text(tuned) if tuned.is_file() else settings_for(read_text(p), n)
+        text = read_text(tuned) if tuned.is_file() else settings_for(read_text(p), n, default_mass)
         out[f"{p.stem}.toml"] = re.sub(r'(?m)^(name = "[A-Za-z0-9_]+?)_default"', rf'\1_{name}"', text, count=1)
     return out
 
@@ -237,12 +261,11 @@ def init_project(folder: str | os.PathLike[str], vehicle: str | os.PathLike[str]
                                             "replay every file here on every run.\n"),
         Path("README.md"): project_readme(name, veh_rel),
     }
-    for fname, text in _settings_files(name, len(veh.gearbox.ratios)).items():
+    for fname, text in _settings_files(name, len(veh.gearbox.ratios), default_veh.body.M_v).items():
         files[SETTINGS_REL / fname] = text
     mass = default_veh.body.M_v
     for camp in ("ci", "default"):
-        text = read_text(defaults_root() / CAMPAIGNS_REL / f"{camp}.toml")
-        files[CAMPAIGNS_REL / f"{camp}.toml"] = _drop_empty_sweeps(campaign_for(text, name, veh, mass))
+        files[CAMPAIGNS_REL / f"{camp}.toml"] = _campaign_text(camp, name, veh, mass)
     clash = [rel for rel in files if (root / rel).exists()]
     if clash:
         raise InputError(f"{folder}: already holds {clash[0].as_posix()}; fix: give a new or empty folder")

@@ -252,14 +252,16 @@ def _recorded_settings(record: dict) -> Path | None:
 def design_recipe(path: Path, vehicle_name: str) -> tuple[str, Path] | None:
     """How the main job designs the gain file ``path`` again: its kind and settings file, or None.
 
-    The settings file is the one the file records (``design.settings_file``), else the first of
-    controllers/settings/NAME.toml, NAME without its ``_<vehicle>`` suffix, and ``<kind>.toml`` for a name
-    ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml; ``shift_3_4.json``,
-    ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the shipped defaults.
+    The settings file is controllers/settings/NAME.toml of the gain file's own name NAME, else the one the
+    file records (``design.settings_file``), else the first of NAME without its ``_<vehicle>`` suffix and
+    ``<kind>.toml`` for a name ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml;
+    ``shift_3_4.json``, ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the shipped defaults.
     None: no such settings file (the file is the user's own, checked but never rewritten).
     """
     kind = read_gain_file_kind(path) if path.exists() else None
-    if path.exists():
+    roots = search_roots()
+    own = find_named(path.stem, SETTINGS_DIR, roots)        # settings of the file's own name come first
+    if own is None and path.exists():
         try:
             rec = read_gain_file(path).get("design")
         except InputError:
@@ -272,7 +274,6 @@ def design_recipe(path: Path, vehicle_name: str) -> tuple[str, Path] | None:
     if stem.endswith(f"_{vehicle_name}"):
         names.append(stem[: -len(vehicle_name) - 1])
     names += [k for k in KINDS if stem.startswith(f"{k}_")]
-    roots = search_roots()
     for name in dict.fromkeys(names):
         st = find_named(name, SETTINGS_DIR, roots)
         if st is None:
@@ -370,12 +371,12 @@ def ensure_designs(campaign_file, log=print, *, design=True):
             continue           # a malformed gain file or settings file: the campaign's check names it
         if why is None:
             continue
+        state = why if why == "missing" else f"out of date: {why}"
         if not design:
-            state = why if why == "missing" else f"out of date: {why}"
             raise InputError(
                 f"{spec}: gain file is {state}; fix: drivesynth design {kind} --vehicle {portable(vpath)} "
                 f"--settings {portable(st)} --out {portable(target)}, or run verify without --no-design")
-        log(f"  {what}: {Path(spec).name} is {why}; designing it again ({kind}, {portable(st)}, "
+        log(f"  {what}: {Path(spec).name} is {state}; designing it again ({kind}, {portable(st)}, "
             f"vehicle {veh.meta.name}) into {portable(target)}")
         target.parent.mkdir(parents=True, exist_ok=True)
         _, _, paths = run_design(kind, vehicle=vpath, settings=st, out=target)

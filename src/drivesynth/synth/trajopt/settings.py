@@ -30,7 +30,7 @@ from drivesynth.spec.common import (
     spec_error,
 )
 from drivesynth.spec.gears import check_gear
-from drivesynth.spec.relative import OfFullLoad, OfIdle, RelativeAware, relative, resolve
+from drivesynth.spec.relative import OfFullLoad, OfIdle, OfMass, RelativeAware, relative, resolve
 from drivesynth.synth.common.settings import settings_file
 
 __all__ = [
@@ -47,10 +47,10 @@ class DesignSection(RelativeAware):
 
     name: Str = Field(description="the gain file's name")
     dt: Pos = Field(description="the ECU sample time in s (the feedforward is played at this rate)")
-    M_v: Pos | None = Field(
-        default=None, description="the vehicle mass in kg the plan is designed on (default: the vehicle spec's "
-                                  "body.M_v); the plan is timed for it, so a launch designed at the kerb mass locks "
-                                  "up at a lower engine speed in a laden car")
+    M_v: relative(Pos, OfMass) | None = Field(  # type: ignore[valid-type]
+        default=None, description="the vehicle mass in kg (or { of_M_v = f }) the plan is designed on (default: "
+                                  "the vehicle spec's body.M_v); the plan is timed for it, so a launch designed at "
+                                  "the kerb mass locks up at a lower engine speed in a laden car")
 
 
 class ShiftDesign(DesignSection):
