@@ -265,8 +265,8 @@ def test_misspelt_campaign_name(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     refused(capsys, tmp_path, ["verify", "cii", "--out", tmp_path / "out"],
             "no such campaign file or campaign name", "did you mean ci?",
-            f"folder {SHIPPED / 'verification' / 'campaigns'} holds c_segment_diesel_ci, ci, default, shift_clutch (shipped with "
-            "drivesynth)")
+            f"folder {SHIPPED / 'verification' / 'campaigns'} holds c_segment_diesel_ci, ci, default, shift_clutch "
+            "(shipped with drivesynth)")
 
 
 def test_missing_spec_file_lists_its_folder(tmp_path, capsys):

@@ -255,7 +255,8 @@ def design_recipe(path: Path, vehicle_name: str) -> tuple[str, Path] | None:
     The settings file is controllers/settings/NAME.toml of the gain file's own name NAME, else the one the
     file records (``design.settings_file``), else the first of NAME without its ``_<vehicle>`` suffix and
     ``<kind>.toml`` for a name ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml;
-    ``shift_3_4.json``, ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the shipped defaults.
+    ``shift_3_4.json``, ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the
+    shipped defaults.
     None: no such settings file (the file is the user's own, checked but never rewritten).
     """
     kind = read_gain_file_kind(path) if path.exists() else None
