@@ -72,7 +72,7 @@ def test_launch_slip_time_and_event_sequence(runs):
     seq = lambda r: [(e["fsm"], e["from"], e["to"]) for e in r.events_table() if e["fsm"] in ("clutch", "gearbox")]
     assert seq(hm) == seq(hM) == [("clutch", "Open", "Slip"), ("clutch", "Slip", "Close")]
     slip = lambda r: np.sum(r["clutch"] == L.CLUTCH_SLIP) * (r.t[1] - r.t[0])
-    assert abs(slip(hm) / slip(hM) - 1) <= 0.10          # the target (Sec. 4.6)
+    assert abs(slip(hm) / slip(hM) - 1) <= 0.10          # the slip-time target (Sec. 4.6)
     # lock-up: engine and plate at one speed from then on
     i = np.argmax(hm["clutch"] == L.CLUTCH_CLOSE)
     np.testing.assert_array_equal(hm["omega_e"][i:], hm["omega_clutch"][i:])

@@ -189,8 +189,13 @@ def test_a_design_without_out_writes_under_the_project_named_after_the_car(tmp_p
     line = _one_line_error(capsys, ["verify", "ci", "--no-design"])
     assert line.startswith("drivesynth: error: controllers/gains/lqr_car7.json: gain file is out of date: its "
                            "design settings changed (controllers/settings/lqr.toml holds other values")
-    assert ("fix: drivesynth design lqr --vehicle specs/vehicles/car7.toml --settings controllers/settings/lqr.toml "
-            "--out controllers/gains/lqr_car7.json") in line
+    command = line.split("; fix: ", 1)[1].split(", or run verify without --no-design")[0]
+    assert command == "drivesynth design lqr --vehicle car7 --settings lqr"
+    (tmp_path / "car7" / "sub").mkdir()
+    monkeypatch.chdir(tmp_path / "car7" / "sub")                     # the command works from below the root too
+    assert main(command.split()[1:]) == 0
+    capsys.readouterr()
+    assert registry.stale_reason(out, veh) is None
 
 
 def test_a_new_design_code_version_makes_every_gain_file_of_that_kind_stale(tmp_path, monkeypatch):
@@ -267,3 +272,71 @@ def test_init_for_the_six_speed_car_takes_the_settings_and_campaign_tuned_for_it
     ci = tomllib.loads((root / "verification/campaigns/ci.toml").read_text())
     assert ci["campaign"]["name"] == "ci" and ci["falsify"]["replay"] == ["../counterexamples"]
     assert any(p[0] == 6 for s in ci["sweep"] for p in s.get("points", []))
+
+
+def test_init_for_a_four_speed_car_leaves_out_the_plans_it_cannot_make(tmp_path):
+    import re
+
+    text = (SHIPPED / "specs/vehicles/default.toml").read_text()
+    text = re.sub(r"(?m)^ratios = \[[^\]]*\]", "ratios = [3.455, 1.944, 1.286, 0.969]", text, count=1)
+    (tmp_path / "four.toml").write_text(text.replace('name = "default"', 'name = "four"', 1))
+    init_project(tmp_path / "p", vehicle=tmp_path / "four.toml", log=lambda _: None)
+    root = tmp_path / "p"
+    assert not (root / "controllers/settings/shift_4_5.toml").exists()
+    assert (root / "controllers/settings/shift_3_4.toml").exists()
+    for camp in ("ci", "default"):
+        doc = tomllib.loads((root / f"verification/campaigns/{camp}.toml").read_text())
+        assert all("shift_4_5" not in str(v) for v in doc["controllers"].values())
+        for sw in doc["sweep"]:                           # every sweep runs what the campaign defines
+            assert set(sw["controllers"]) <= set(doc["controllers"]), sw["name"]
+            assert set(sw["scenarios"]) <= set(doc["scenarios"]), sw["name"]
+            assert all(g <= 4 for g, _ in sw.get("points", [])), sw["name"]
+        assert all(len(c["gain"]) == 4 for c in doc["controllers"].values()
+                   if isinstance(c, dict) and isinstance(c.get("gain"), list))
+
+
+def test_init_with_another_name_keeps_the_settings_tuned_for_the_car(tmp_path):
+    init_project(tmp_path / "g", vehicle="c_segment_diesel", name="golf", log=lambda _: None)
+    root = tmp_path / "g"
+    lqr = tomllib.loads((root / "controllers/settings/lqr.toml").read_text())
+    tuned = tomllib.loads((SHIPPED / "controllers/settings/lqr_c_segment_diesel.toml").read_text())
+    assert lqr["lqr"] == tuned["lqr"] and lqr["design"]["name"] == "lqr_golf"
+    ci = tomllib.loads((root / "verification/campaigns/ci.toml").read_text())
+    assert ci["campaign"]["vehicle"] == "golf" and ci["controllers"]["lqr"] == "controllers/gains/lqr_golf.json"
+    assert ci["controllers"]["damper"]["gain"] == 6.0                       # the damper tuned for this car
+
+
+def _lqr_campaign(root: Path, gain: str) -> Path:
+    (root / "verification/campaigns").mkdir(parents=True, exist_ok=True)
+    camp = root / "verification/campaigns/c.toml"
+    camp.write_text('[campaign]\nname = "c"\nseed = 1\nvehicle = "default"\nrequirements = ["default"]\n'
+                    f'[controllers]\nlqr = "{gain}"\n'
+                    '[scenarios.tip_in]\nfile = "tip_in_2nd"\nclass = "tip_in"\n'
+                    '[[sweep]]\nname = "s"\ncontrollers = ["lqr"]\nscenarios = ["tip_in"]\n')
+    return camp
+
+
+def test_a_broken_settings_file_of_the_project_stops_verify_instead_of_being_skipped(tmp_path, monkeypatch):
+    from drivesynth.synth import registry
+
+    root = _project(tmp_path)
+    monkeypatch.chdir(root)
+    camp = _lqr_campaign(root, "controllers/gains/lqr_default.json")
+    st = root / "controllers/settings/lqr.toml"
+    st.parent.mkdir(parents=True)
+    st.write_text((SHIPPED / "controllers/settings/lqr.toml").read_text().replace("[lqr]", "[lqr]\ntypo = 1", 1))
+    with pytest.raises(SpecError) as e:                  # the project's settings come before the shipped ones
+        registry.ensure_designs(camp, log=lambda _: None)
+    assert "lqr.typo" in str(e.value) and str(st) in str(e.value)
+
+
+def test_a_design_that_would_land_outside_the_project_is_refused(tmp_path, monkeypatch):
+    from drivesynth.synth import registry
+
+    root = _project(tmp_path)
+    monkeypatch.chdir(root)
+    camp = _lqr_campaign(root, "../../../elsewhere/lqr_x.json")        # relative to the campaign file
+    with pytest.raises(InputError) as e:
+        registry.ensure_designs(camp, log=lambda _: None)
+    assert "lies outside the project" in str(e.value) and "drivesynth design lqr" in str(e.value)
+    assert not (tmp_path / "elsewhere").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,8 +14,8 @@ import scipy.linalg as sla
 
 from drivesynth import cli
 from drivesynth.base.errors import InputError
-from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
-from drivesynth.spec.project import defaults_root
+from drivesynth.spec import default_vehicle_path, load_campaign, load_scenario, load_vehicle, scenario_path
+from drivesynth.spec.project import MARKER, defaults_root
 from drivesynth.synth import gains
 from drivesynth.synth import registry as scli
 
@@ -158,54 +159,93 @@ def test_top_level_cli_has_the_design_verb_when_wired(tmp_path, capsys):
     assert out.is_file()
 
 
-def test_main_job_redesigns_a_stale_default_gain_file_and_loads_an_up_to_date_one():
+def _project(tmp_path: Path, campaign: str, gain_files=(), settings_files=()) -> Path:
+    """A project of the default car in ``tmp_path/proj``: copies of the shipped gain files (with their C headers)
+    and settings files named, and ``campaign`` (the body after ``[campaign]``) as its main job."""
+    root = tmp_path / "proj"
+    for sub in ("controllers/gains", "controllers/settings", "verification/campaigns"):
+        (root / sub).mkdir(parents=True)
+    (root / MARKER).write_text('[project]\nname = "proj"\nvehicle = "default"\n')
+    for name in gain_files:
+        for src in (ROOT / "controllers" / "gains" / name, (ROOT / "controllers" / "gains" / name).with_suffix(".h")):
+            if src.is_file():
+                shutil.copyfile(src, root / "controllers" / "gains" / src.name)
+    for name in settings_files:
+        shutil.copyfile(ROOT / "controllers" / "settings" / name, root / "controllers" / "settings" / name)
+    (root / "verification" / "campaigns" / "default.toml").write_text(
+        '[campaign]\nname = "default"\ndescription = "the main job"\nseed = 1\nvehicle = "default"\n'
+        'requirements = ["default"]\n' + campaign)
+    return root
+
+
+def _shipped_bytes(*rel) -> dict:
+    return {r: (ROOT / r).read_bytes() for r in rel if (ROOT / r).is_file()}
+
+
+def test_main_job_redesigns_a_stale_default_gain_file_and_loads_an_up_to_date_one(tmp_path, monkeypatch):
     """drivesynth verify (no campaign) designs the default controllers, or loads them when up to date."""
     from drivesynth.spec import campaign_path
     from drivesynth.synth.registry import default_out, ensure_designs, stale_reason
 
-    path = default_out("lqr")
+    root = _project(tmp_path, '[controllers]\nlqr = "controllers/gains/lqr_default.json"\n'
+                              '[scenarios.tip_in]\nfile = "tip_in_2nd"\nclass = "tip_in"\n'
+                              '[[sweep]]\nname = "s"\ncontrollers = ["lqr"]\nscenarios = ["tip_in"]\n',
+                    gain_files=["lqr_default.json"])
+    monkeypatch.chdir(root)
+    shipped = _shipped_bytes("controllers/gains/lqr_default.json", "controllers/gains/lqr_default.h")
+    main_job = campaign_path(None)
+    assert main_job.resolve() == (root / "verification/campaigns/default.toml").resolve()
+    load_campaign(main_job)                                                # a campaign that runs as it is
+    path = root / "controllers" / "gains" / "lqr_default.json"
+    assert default_out("lqr").resolve() == path.resolve()                  # the project's default gain file
     original = path.read_bytes()
-    header = path.with_suffix(".h").read_bytes()
     logs = []
     assert stale_reason(path) is None
-    assert ensure_designs(campaign_path(None), log=logs.append) == []      # up to date: loaded as is
+    assert ensure_designs(main_job, log=logs.append) == []                # up to date: loaded as is
     data = json.loads(original)
     data["vehicle"]["spec_hash"] = "0" * 64                                # as if the vehicle spec changed
-    try:
-        path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        assert "another vehicle" in stale_reason(path)
-        written = ensure_designs(campaign_path(None), log=logs.append)
-        assert path in written and any("designing it again" in m for m in logs)
-        assert path.read_bytes() == original                               # the design is deterministic
-        assert stale_reason(path) is None
-    finally:
-        path.write_bytes(original)
-        path.with_suffix(".h").write_bytes(header)
+    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    assert "another vehicle" in stale_reason(path)
+    written = ensure_designs(main_job, log=logs.append)
+    assert path.resolve() in [Path(p).resolve() for p in written] and any("designing it again" in m for m in logs)
+    assert path.read_bytes() == original == shipped["controllers/gains/lqr_default.json"]   # deterministic
+    assert path.with_suffix(".h").read_bytes() == shipped["controllers/gains/lqr_default.h"]
+    assert stale_reason(path) is None
+    assert _shipped_bytes(*shipped) == shipped                             # the shipped files are untouched
 
 
-def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings():
+def test_main_job_redesigns_a_stale_gain_file_from_its_same_name_settings(tmp_path, monkeypatch):
     """controllers/gains/shift_3_4.json is designed from controllers/settings/shift_3_4.toml: when that file
     no longer matches the gain file (here: the gain file's recorded settings edited), the main job designs
     it again from it, deterministically."""
     from drivesynth.spec import campaign_path
     from drivesynth.synth.registry import ensure_designs, stale_reason
 
-    path = ROOT / "controllers" / "gains" / "shift_3_4.json"
-    settings = ROOT / "controllers" / "settings" / "shift_3_4.toml"
+    root = _project(tmp_path, '[controllers]\nopen_loop = "open_loop"\nshift_3_4 = "controllers/gains/shift_3_4.json"\n'
+                              '[scenarios.plan_shift_3_4]\nplan = "controllers/gains/shift_3_4.json"\n'
+                              'class = "upshift"\n[[sweep]]\nname = "s"\ncontrollers = ["open_loop", "shift_3_4"]\n'
+                              'scenarios = ["plan_shift_3_4"]\n',
+                    gain_files=["shift_3_4.json"], settings_files=["shift_3_4.toml"])
+    monkeypatch.chdir(root)
+    shipped = _shipped_bytes("controllers/gains/shift_3_4.json", "controllers/settings/shift_3_4.toml")
+    main_job = campaign_path(None)
+    load_campaign(main_job)
+    path = root / "controllers" / "gains" / "shift_3_4.json"
+    settings = root / "controllers" / "settings" / "shift_3_4.toml"
     original = path.read_bytes()
     assert stale_reason(path, settings=settings) is None
     data = json.loads(original)
     assert data["settings"]["condition"]["from_gear"] == 3 and data["settings"]["condition"]["to_gear"] == 4
     data["settings"]["condition"]["speed_kmh"] = 55.0                       # as if the settings file changed
     logs = []
-    try:
-        path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        assert "settings changed" in stale_reason(path, settings=settings)
-        written = ensure_designs(campaign_path(None), log=logs.append)
-        assert written == [path.resolve()] and any("shift_3_4.json" in m for m in logs), (written, logs)
-        assert path.read_bytes() == original
-    finally:
-        path.write_bytes(original)
+    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    assert "settings changed" in stale_reason(path, settings=settings)
+    written = ensure_designs(main_job, log=logs.append)
+    assert [Path(p).resolve() for p in written] == [path.resolve()] and any("shift_3_4.json" in m for m in logs), \
+        (written, logs)
+    assert path.read_bytes() == original == shipped["controllers/gains/shift_3_4.json"]
+    assert stale_reason(path, settings=settings) is None
+    assert _shipped_bytes(*shipped) == shipped                             # the shipped files are untouched
 
 
 def test_settings_kind_names_the_design_a_settings_file_is_for():

@@ -2,7 +2,7 @@
 
 Every reference value here is computed independently of drivesynth.synth.lqr (scipy's
 DARE solver, scipy.linalg.expm, H_m's parameters by the formulas of docs/model.md) or is a
-physical requirement (the issue's tip-in target, steady state, no windup).
+physical requirement (the tip-in target, steady state, no windup).
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ def test_neutral_and_reverse_pass_the_demand_through(ctrl, content):
 
 
 # --------------------------------------------------------------------------
-# the issue's target, on H_M (and on H_m)
+# the tip-in target, on H_M (and on H_m)
 # --------------------------------------------------------------------------
 
 

@@ -297,7 +297,7 @@ def test_estimator_follows_h_m(veh, settings, content):
 
 
 def test_tip_in_target_on_h_m_detailed(veh, settings, content):
-    """Issue target on H_M: tip_in_2nd, first shuffle p-p at most half the open loop's, delay <= +50 ms."""
+    """The tip-in target on H_M: tip_in_2nd, first shuffle p-p at most half the open loop's, delay <= +50 ms."""
     scen = load_scenario(scenario_path("tip_in_2nd"))
     ol = simulate(veh, scen)
     ctrl = mpc.controller_from_gains(content)

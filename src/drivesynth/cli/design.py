@@ -1,13 +1,16 @@
 """The ``drivesynth design lqr|mpc|shift|launch`` verbs.
 
-Each verb reads the vehicle spec (``--vehicle``, default specs/vehicles/default.toml) and the
-design settings (``--settings``, default controllers/settings/<kind>.toml), runs the kind's
+Each verb reads the vehicle spec (``--vehicle``, a file or a bare name; default the project's vehicle, the
+``vehicle`` of its drivesynth.toml) and the design settings (``--settings``, a file or a bare name; default
+controllers/settings/<kind>.toml of the project, else the one shipped with drivesynth), runs the kind's
 ``design(veh, settings)`` (:func:`drivesynth.synth.registry.run_design`) and writes the gain file
-(``--out``, default controllers/gains/<kind>_default.json; for lqr also the C header, ``--header``,
-default the same path with ``.h``; for shift and launch, with ``--scenario FILE``, the plan's replay
-scenario).  Everything is computed before anything is written, so a bad input (exit status 2) writes
-nothing, and the files are then replaced together or not at all: an interrupted (exit status 130 for
-Ctrl-C, 143 for SIGTERM) or failed design leaves the previous files byte for byte as they were.
+(``--out``, default controllers/gains/<settings>_<vehicle>.json under the project root, where <settings> is
+the kind for its default settings file and <vehicle> the vehicle's ``meta.name``: lqr_default.json for the
+default car; for lqr also the C header, ``--header``, default the same path with ``.h``; for shift and
+launch, with ``--scenario FILE``, the plan's replay scenario).  Everything is computed before anything is
+written, so a bad input (exit status 2) writes nothing, and the files are then replaced together or not at
+all: an interrupted (exit status 130 for Ctrl-C, 143 for SIGTERM) or failed design leaves the previous files
+byte for byte as they were.
 ``--json`` prints the design (for lqr, per gear the discrete A, B, Q, R and K) as JSON.
 The design scripts ``controllers/design_<kind>.py`` run these verbs.
 """
@@ -86,9 +89,12 @@ def add_parsers(subparsers) -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="kind", required=True, metavar="{lqr,mpc,shift,launch}")
     for kind in HELP:
         s = sub.add_parser(kind, help=HELP[kind])
-        s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
-        s.add_argument("--settings", help=f"design settings TOML (default: controllers/settings/{kind}.toml)")
-        s.add_argument("--out", help=f"gain file .json (default: controllers/gains/{kind}_default.json)")
+        s.add_argument("--vehicle", help="vehicle spec, a file or a bare name (default: the project's vehicle, "
+                       "drivesynth.toml)")
+        s.add_argument("--settings", help=f"design settings TOML, a file or a bare name (default: "
+                       f"controllers/settings/{kind}.toml of the project, else the one shipped with drivesynth)")
+        s.add_argument("--out", help=f"gain file .json (default: controllers/gains/<settings>_<vehicle>.json under "
+                       f"the project, e.g. {kind}_default.json for the default car)")
         if kind == "lqr":
             s.add_argument("--header", help="C header .h (default: the --out path with .h)")
         if kind in ("shift", "launch"):

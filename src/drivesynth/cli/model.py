@@ -315,10 +315,11 @@ def cmd_compare(args):
     from drivesynth.base.io import check_output_folder
     from drivesynth.report.comparison import write_comparison
     from drivesynth.spec import load_scenario, scenario_path
+    from drivesynth.spec.project import write_root
     from drivesynth.verify.agreement import SCENARIOS
 
     default = args.out is None
-    out = Path("reports/compare" if default else args.out)
+    out = write_root() / "reports" / "compare" if default else Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder; fix: give a folder for the JSON and PNG files")
     if not out.exists():

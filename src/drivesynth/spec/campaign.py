@@ -227,7 +227,7 @@ class FalsifySettings(SpecModel):
         default=None, description="the search seed (default: the campaign's seed)")
     replay: tuple[Str, ...] = Field(
         default=(), description="counterexample campaign files, or folders of them, that every run replays "
-                                "(relative to the campaign file or the repository)")
+                                "(relative to the campaign file, the project or the shipped defaults)")
 
     @model_validator(mode="before")
     @classmethod

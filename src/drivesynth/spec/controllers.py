@@ -112,7 +112,8 @@ class GainFile(SpecModel):
     """A gain-file path: a design's gain file or a plain discrete state-space law (see :func:`load_gain_file`)."""
 
     kind: Literal["gain_file"] = Field(description='the controller kind "gain_file"')
-    file: Str = Field(description="the path of the gain file (.json), relative to the campaign or the repository")
+    file: Str = Field(description="the path of the gain file (.json), relative to the campaign, the project or the "
+                                  "shipped defaults")
 
 
 def resolve_damper(damper: Damper, vehicle: Vehicle, file: str, key: str) -> Damper:

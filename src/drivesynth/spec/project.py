@@ -209,4 +209,21 @@ def portable(path: str | os.PathLike[str]) -> str:
                     return cand.relative_to(base).as_posix()
                 except ValueError:
                     pass
+    # a shipped file reached through one of the defaults' links (an editable install links them to a checkout)
+    shipped = defaults_root()
+    for link in _default_links(shipped):
+        try:
+            return (link.relative_to(shipped) / p.resolve().relative_to(link.resolve())).as_posix()
+        except ValueError:
+            pass
     return str(p)
+
+
+def _default_links(shipped: Path) -> list[Path]:
+    """The folders of the shipped defaults that are links (to a checkout's folders, in an editable install)."""
+    if not shipped.is_dir():
+        return []
+    out = []
+    for d in (shipped, *(q for q in shipped.iterdir() if q.is_dir() and not q.is_symlink())):
+        out += [q for q in d.iterdir() if q.is_symlink()]
+    return out

@@ -251,8 +251,8 @@ def check_relative_keys(model: type[BaseModel], data: Any) -> None:
         bad = rel[0]
         if allowed is None:
             table = " or a table { t = [...], value = [...] }" if "t" in v or "value" in v else ""
-            raise problem("has no vehicle reference (only clutch pressures, engine speeds and engine torques can "
-                          "be stated relative to the vehicle)", f"give {k} as a number{table}: {desc}",
+            raise problem("has no vehicle reference (only clutch pressures, engine speeds, engine torques and "
+                          "masses can be stated relative to the vehicle)", f"give {k} as a number{table}: {desc}",
                           got=v[bad], key=(str(k), bad))
         wrong = [x for x in rel if x != allowed]
         if wrong:

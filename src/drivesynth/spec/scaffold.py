@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import re
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -32,7 +33,7 @@ from drivesynth.spec.names import CAMPAIGNS_REL, PLAIN_NAME, REQUIREMENTS_REL, V
 from drivesynth.spec.project import MARKER, defaults_root
 from drivesynth.spec.vehicle import Vehicle, load_vehicle, vehicle_path
 
-__all__ = ["SETTINGS_REL", "campaign_for", "init_project", "project_readme", "settings_for"]
+__all__ = ["SETTINGS_REL", "campaign_for", "drop_plans", "init_project", "project_readme", "settings_for"]
 
 SETTINGS_REL = Path("controllers") / "settings"
 COUNTEREXAMPLES_REL = Path("verification") / "counterexamples"
@@ -142,15 +143,18 @@ def _drop_empty_sweeps(text: str) -> str:
     return "".join(b for b in blocks if "\npoints = []" not in b)
 
 
-def _campaign_text(camp: str, name: str, veh: Vehicle, default_mass: float) -> str:
+def _campaign_text(camp: str, name: str, car: str, veh: Vehicle, default_mass: float) -> str:
     """The project's campaign ``camp``: a shipped ``<name>_<camp>.toml`` tuned for this car (renamed ``camp``,
     replaying the project's counterexamples), else the shipped ``<camp>.toml`` stated for the car
     (:func:`campaign_for`)."""
-    tuned = defaults_root() / CAMPAIGNS_REL / f"{name}_{camp}.toml"
+    tuned = defaults_root() / CAMPAIGNS_REL / f"{car}_{camp}.toml"
     if not tuned.is_file():
         text = read_text(defaults_root() / CAMPAIGNS_REL / f"{camp}.toml")
         return _drop_empty_sweeps(campaign_for(text, name, veh, default_mass))
-    text = re.sub(rf'(?m)^name = "{re.escape(name)}_{camp}"', f'name = "{camp}"', read_text(tuned), count=1)
+    text = re.sub(rf'(?m)^name = "{re.escape(car)}_{camp}"', f'name = "{camp}"', read_text(tuned), count=1)
+    text = re.sub(rf'(?m)^vehicle = "{re.escape(car)}"', f'vehicle = "{name}"', text, count=1)
+    text = re.sub(rf'"controllers/gains/([A-Za-z0-9_]+?)_{re.escape(car)}\.json"',
+                  rf'"controllers/gains/\1_{name}.json"', text)
     if not re.search(r"(?m)^replay = ", text):
         text = re.sub(r'(?m)^(method = "[a-z]+".*)$',
                       r'\1\nreplay = ["../counterexamples"]   # every file there, every run', text, count=1)
@@ -184,24 +188,61 @@ A gain file is designed again whenever the car, its settings or the design code 
 """
 
 
-def _settings_files(name: str, n: int, default_mass: float) -> dict[str, str]:
-    """The design settings to copy: ``file name -> text``.
+def _settings_files(name: str, car: str, n: int, default_mass: float) -> tuple[dict[str, str], set[str]]:
+    """The design settings to copy (``file name -> text``), and the stems of the plans the car cannot make.
 
-    A shipped ``<stem>_<name>.toml`` (settings tuned for this car) is copied as ``<stem>.toml``; settings tuned
-    for another shipped car (``<stem>_<other car>.toml``) are left out; the others are stated for the car's
-    ``n`` forward gears (:func:`settings_for`).
+    A shipped ``<stem>_<car>.toml`` (settings tuned for the car copied, ``car`` its spec's own name) is copied
+    as ``<stem>.toml``; settings tuned for another shipped car (``<stem>_<other car>.toml``) are left out; the
+    others are stated for the car's ``n`` forward gears (:func:`settings_for`).  A shift or launch plan whose
+    gears the car does not have (``condition.from_gear``, ``to_gear`` or ``gear`` above ``n``) is left out,
+    and its stem returned.  The settings' gain-file names follow the project's car ``name``.
     """
     src = defaults_root() / SETTINGS_REL
     cars = {p.stem for p in (defaults_root() / VEHICLES_REL).glob("*.toml")} - {"default"}
-    files = sorted(src.glob("*.toml"))
-    out = {}
-    for p in files:
-        if any(p.stem.endswith(f"_{car}") for car in cars):
+    out, dropped = {}, set()
+    for p in sorted(src.glob("*.toml")):
+        if any(p.stem.endswith(f"_{c}") for c in cars):
             continue
-        tuned = src / f"{p.stem}_{name}.toml"
+        tuned = src / f"{p.stem}_{car}.toml"
         text = read_text(tuned) if tuned.is_file() else settings_for(read_text(p), n, default_mass)
-        out[f"{p.stem}.toml"] = re.sub(r'(?m)^(name = "[A-Za-z0-9_]+?)_default"', rf'\1_{name}"', text, count=1)
-    return out
+        cond = tomllib.loads(text).get("condition", {})
+        if any(isinstance(cond.get(k), int) and cond[k] > n for k in ("from_gear", "to_gear", "gear")):
+            dropped.add(p.stem)
+            continue
+        text = re.sub(rf'(?m)^(name = "[A-Za-z0-9_]+?)_(default|{re.escape(car)})"', rf'\1_{name}"', text, count=1)
+        out[f"{p.stem}.toml"] = text
+    return out, dropped
+
+
+def _blocks(text: str) -> list[tuple[str, str]]:
+    """A TOML text cut at its table headers: ``(header, text)`` pairs, the first with header ``""``."""
+    parts = re.split(r"(?m)^(?=\[)", text)
+    return [(re.match(r"\[+([^\]]*)\]+", b).group(1).strip() if b.startswith("[") else "", b) for b in parts]
+
+
+def drop_plans(text: str, gain_files: set[str]) -> str:
+    """A campaign without the plans of ``gain_files`` (``controllers/gains/X.json`` as the campaign names them):
+    their controllers, their ``plan =`` scenarios and every sweep that runs either."""
+    if not gain_files:
+        return text
+    doc = tomllib.loads(text)
+    ctrls = {k for k, v in doc.get("controllers", {}).items() if isinstance(v, str) and v in gain_files}
+    scens = {k for k, v in doc.get("scenarios", {}).items() if isinstance(v, dict) and v.get("plan") in gain_files}
+    out, i_sweep, skip_sweep = [], -1, False
+    for header, block in _blocks(text):
+        if header == "sweep" and block.startswith("[["):
+            i_sweep += 1
+            sw = doc["sweep"][i_sweep]
+            skip_sweep = bool(ctrls & set(sw.get("controllers", [])) or scens & set(sw.get("scenarios", [])))
+        elif not header.startswith("sweep."):
+            skip_sweep = False
+        if skip_sweep or any(header == f"scenarios.{s}" or header.startswith(f"scenarios.{s}.") for s in scens):
+            continue
+        if header == "controllers":
+            block = "".join(line for line in block.splitlines(keepends=True)
+                            if not any(re.match(rf"{re.escape(c)}\s*=", line) for c in ctrls))
+        out.append(block)
+    return "".join(out)
 
 
 def init_project(folder: str | os.PathLike[str], vehicle: str | os.PathLike[str] | None = None,
@@ -261,19 +302,32 @@ def init_project(folder: str | os.PathLike[str], vehicle: str | os.PathLike[str]
                                             "replay every file here on every run.\n"),
         Path("README.md"): project_readme(name, veh_rel),
     }
-    for fname, text in _settings_files(name, len(veh.gearbox.ratios), default_veh.body.M_v).items():
+    settings, dropped = _settings_files(name, veh.meta.name, len(veh.gearbox.ratios), default_veh.body.M_v)
+    for fname, text in settings.items():
         files[SETTINGS_REL / fname] = text
-    mass = default_veh.body.M_v
+    gone = {f"controllers/gains/{stem}_{name}.json" for stem in dropped}     # as campaign_for names them
     for camp in ("ci", "default"):
-        files[CAMPAIGNS_REL / f"{camp}.toml"] = _campaign_text(camp, name, veh, mass)
+        text = drop_plans(_campaign_text(camp, name, veh.meta.name, veh, default_veh.body.M_v), gone)
+        files[CAMPAIGNS_REL / f"{camp}.toml"] = text
     clash = [rel for rel in files if (root / rel).exists()]
     if clash:
         raise InputError(f"{folder}: already holds {clash[0].as_posix()}; fix: give a new or empty folder")
-    written = []
-    for rel, text in files.items():
-        p = root / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text, encoding="utf-8")
-        written.append(p)
+    written: list[Path] = []
+    made = [d for d in (root, *root.parents) if not d.exists()]
+    try:
+        for rel, text in files.items():
+            p = root / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_text(text, encoding="utf-8")
+            written.append(p)
+    except OSError as exc:                      # all or nothing: what was written goes again
+        for q in written:
+            q.unlink(missing_ok=True)
+        for d in sorted({q.parent for q in written} | set(made), key=lambda d: len(d.parts), reverse=True):
+            if d.is_dir() and not any(d.iterdir()) and (d in made or d.is_relative_to(root)):
+                d.rmdir()
+        raise InputError(f"{folder}: cannot write {exc.filename or root} ({exc.strerror or exc}); "
+                         "fix: give a folder you can write to") from None
+    for p in written:
         log(f"  wrote {p}")
     return written

@@ -659,7 +659,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 
 def scenario_path(name: str | os.PathLike[str]) -> Path:
     """An existing file path as is, or a bare name like ``"tip_in_2nd"`` resolved to
-    ``specs/scenarios/tip_in_2nd.toml`` in the repository.
+    ``specs/scenarios/tip_in_2nd.toml`` of the project, else of the defaults shipped with drivesynth.
 
     Parameters
     ----------

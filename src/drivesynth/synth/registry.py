@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -121,7 +122,8 @@ def _check_out(opt: str, path: Path, suffix: str, default: bool) -> None:
         raise InputError(f"{opt} {path}: unknown file type '{path.suffix}'; fix: use a {suffix} file")
     if path.exists() and path.is_dir():
         raise InputError(f"{opt} {path}: is a folder; fix: give a {suffix} file name")
-    if not default and not path.parent.exists():
+    # inside the project a missing folder is made (controllers/gains/ of a new project); elsewhere it is a typo
+    if not default and not path.parent.exists() and not _inside(path, write_root()):
         raise InputError(f"{opt} {path}: folder {path.parent} does not exist; fix: create it first")
 
 
@@ -157,7 +159,7 @@ def run_design(kind: str, vehicle=None, settings=None, out=None, header=None, *,
     if out is not None:
         out_p = Path(out)
     else:
-        out_p = default_out(kind if settings is None else settings_p.stem, veh.meta.name)
+        out_p = default_out(kind if settings is None else _stem_for(settings_p.stem, veh.meta.name), veh.meta.name)
     _check_out("--out", out_p, ".json", out is None)
     head_p = None
     if kind == "lqr":
@@ -252,32 +254,34 @@ def _recorded_settings(record: dict) -> Path | None:
 def design_recipe(path: Path, vehicle_name: str) -> tuple[str, Path] | None:
     """How the main job designs the gain file ``path`` again: its kind and settings file, or None.
 
-    The settings file is controllers/settings/NAME.toml of the gain file's own name NAME, else the one the
-    file records (``design.settings_file``), else the first of NAME without its ``_<vehicle>`` suffix and
-    ``<kind>.toml`` for a name ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml;
-    ``shift_3_4.json``, ``shift_3_4_my_car.json`` -> shift_3_4.toml), in the project first, then in the
-    shipped defaults.
-    None: no such settings file (the file is the user's own, checked but never rewritten).
+    In each search root in turn (the project, then the shipped defaults), the first settings file of:
+    controllers/settings/NAME.toml of the gain file's own name NAME; the settings file the gain file records
+    (``design.settings_file``); NAME without its ``_<vehicle>`` suffix; ``<kind>.toml`` for a name
+    ``<kind>_...`` (``lqr_default.json``, ``lqr_my_car.json`` -> lqr.toml; ``shift_3_4.json``,
+    ``shift_3_4_my_car.json`` -> shift_3_4.toml).  So a project's own settings always come before the
+    shipped ones.  None: no such settings file (the file is the user's own, checked but never rewritten).
     """
     kind = read_gain_file_kind(path) if path.exists() else None
-    roots = search_roots()
-    own = find_named(path.stem, SETTINGS_DIR, roots)        # settings of the file's own name come first
-    if own is None and path.exists():
+    recorded = None
+    if path.exists():
         try:
             rec = read_gain_file(path).get("design")
         except InputError:
             rec = None
-        hit = _recorded_settings(rec) if isinstance(rec, dict) else None
-        if hit is not None:
-            return (kind or settings_kind(hit), hit) if (kind or settings_kind(hit)) in KINDS else None
+        if isinstance(rec, dict) and isinstance(rec.get("settings_file"), str):
+            recorded = Path(rec["settings_file"])
     stem = path.stem
-    names = [stem]
+    rels = [SETTINGS_DIR / f"{stem}.toml"]
+    if recorded is not None:
+        rels.append(recorded)
     if stem.endswith(f"_{vehicle_name}"):
-        names.append(stem[: -len(vehicle_name) - 1])
-    names += [k for k in KINDS if stem.startswith(f"{k}_")]
-    for name in dict.fromkeys(names):
-        st = find_named(name, SETTINGS_DIR, roots)
-        if st is None:
+        rels.append(SETTINGS_DIR / f"{stem[: -len(vehicle_name) - 1]}.toml")
+    rels += [SETTINGS_DIR / f"{k}.toml" for k in KINDS if stem.startswith(f"{k}_")]
+    roots = search_roots()
+    cands = [rel for rel in rels if rel.is_absolute()] + [r / rel for r in roots for rel in rels
+                                                          if not rel.is_absolute()]
+    for st in dict.fromkeys(cands):
+        if not st.is_file():
             continue
         k = kind or settings_kind(st)
         if k in KINDS:
@@ -294,20 +298,48 @@ def _campaign_vehicle(doc: dict, base: Path):
     return find_file(v, base, roots) or find_named(v, VEHICLES_REL, roots)
 
 
-def _write_target(found: Path | None, spec: str, base: Path) -> Path:
+def _inside(p: Path, root: Path) -> bool:
+    return Path(os.path.normpath(p.absolute())).is_relative_to(root.absolute())
+
+
+def _write_target(found: Path | None, spec: str) -> Path | None:
     """Where a redesigned gain file goes: the file itself when it is the project's, else the project's copy.
 
     A file found among the defaults shipped with drivesynth is never rewritten: its redesign goes to the
-    same relative path under the project, which the campaign then finds first.
+    same relative path under the project, which the campaign then finds first.  None: the file (or, when
+    missing, the path the campaign gives) lies outside the project, where a redesign must not write.
     """
+    root = write_root()
     if found is not None:
         for shipped in (defaults_root().absolute(), defaults_root().resolve()):    # before and after its links
             for f in (found.absolute(), found.resolve()):
                 if f.is_relative_to(shipped):
-                    return write_root() / f.relative_to(shipped)
-        return found
+                    return root / f.relative_to(shipped)
+        return found if _inside(found, root) else None
     p = Path(spec)
-    return p if p.is_absolute() else write_root() / p
+    target = p if p.is_absolute() else root / p
+    return target if _inside(target, root) else None
+
+
+def _arg(path: Path, rel: Path, suffix: str = ".toml") -> str:
+    """A file as a command-line argument: its bare name when that finds it, else its absolute path."""
+    hit = find_named(path.stem, rel, search_roots(), suffix)
+    return path.stem if hit is not None and hit.resolve() == path.resolve() else str(path.absolute())
+
+
+def _design_command(kind: str, vpath: Path, st: Path, target: Path, veh_name: str) -> str:
+    """The ``drivesynth design`` command that writes ``target`` (``--out`` left out where it is the default)."""
+    cmd = f"drivesynth design {kind} --vehicle {_arg(vpath, VEHICLES_REL)} --settings {_arg(st, SETTINGS_DIR)}"
+    default = default_out(kind if st.stem == kind else _stem_for(st.stem, veh_name), veh_name)
+    if target.absolute() != default.absolute():
+        cmd += f" --out {target.absolute()}"
+    return cmd
+
+
+def _stem_for(settings_stem: str, vehicle_name: str) -> str:
+    """The gain-file stem of a settings file's stem: without a ``_<vehicle>`` suffix it already has."""
+    suffix = f"_{vehicle_name}"
+    return settings_stem[: -len(suffix)] if settings_stem.endswith(suffix) else settings_stem
 
 
 def ensure_designs(campaign_file, log=print, *, design=True):
@@ -349,35 +381,46 @@ def ensure_designs(campaign_file, log=print, *, design=True):
         veh = load_vehicle(vpath)
     except InputError:
         return []              # the campaign's own check names the problem
-    refs = [(f"controller {n}", s) for n, s in doc.get("controllers", {}).items()]
-    refs += [(f"scenario {n}", s.get("plan")) for n, s in doc.get("scenarios", {}).items() if isinstance(s, dict)]
+    ctrls = doc.get("controllers", {}) if isinstance(doc.get("controllers"), dict) else {}
+    scens = doc.get("scenarios", {}) if isinstance(doc.get("scenarios"), dict) else {}
+    refs = [(f"controller {n}", s.get("file") if isinstance(s, dict) and s.get("kind") == "gain_file" else s)
+            for n, s in ctrls.items()]
+    refs += [(f"scenario {n}", s.get("plan")) for n, s in scens.items() if isinstance(s, dict)]
     roots = search_roots()
     written, done = [], set()
     for what, spec in refs:
         if not (isinstance(spec, str) and spec.endswith(".json")):
             continue
         found = find_file(spec, base, roots)
-        target = _write_target(found, spec, base)
-        key = (found or target).resolve()
+        target = _write_target(found, spec)
+        key = (found or target or Path(spec)).absolute()
         if key in done:
             continue
         done.add(key)
-        recipe = design_recipe(found or target, veh.meta.name)
+        recipe = design_recipe(found or target or Path(spec), veh.meta.name)
         if recipe is None:
             continue
         kind, st = recipe
-        try:
-            why = "missing" if found is None else stale_reason(found, veh, settings=st)
-        except InputError:
-            continue           # a malformed gain file or settings file: the campaign's check names it
+        if found is not None:
+            try:
+                read_gain_file(found)
+            except InputError:
+                continue           # a malformed gain file: the campaign's check names it, in its own words
+        why = "missing" if found is None else stale_reason(found, veh, settings=st)   # a bad settings file: one line
         if why is None:
             continue
         state = why if why == "missing" else f"out of date: {why}"
+        if target is None:
+            raise InputError(
+                f"{spec}: gain file is {state}, and {found or spec} lies outside the project {write_root()}, "
+                "where verify does not write; fix: name a gain file inside the project in the campaign, or design "
+                f"it yourself: {_design_command(kind, vpath, st, found or Path(spec), veh.meta.name)}")
         if not design:
             raise InputError(
-                f"{spec}: gain file is {state}; fix: drivesynth design {kind} --vehicle {portable(vpath)} "
-                f"--settings {portable(st)} --out {portable(target)}, or run verify without --no-design")
-        log(f"  {what}: {Path(spec).name} is {state}; designing it again ({kind}, {portable(st)}, "
+                f"{spec}: gain file is {state}; fix: {_design_command(kind, vpath, st, target, veh.meta.name)}, "
+                "or run verify without --no-design")
+        again = "" if why == "missing" else " again"
+        log(f"  {what}: {Path(spec).name} is {state}; designing it{again} ({kind}, {portable(st)}, "
             f"vehicle {veh.meta.name}) into {portable(target)}")
         target.parent.mkdir(parents=True, exist_ok=True)
         _, _, paths = run_design(kind, vehicle=vpath, settings=st, out=target)

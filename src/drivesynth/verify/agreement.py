@@ -16,7 +16,7 @@
   (``ReducedModel.with_table_friction``), which separates the error of the
   friction line (eq. 29, Fig. 21, the paper's own explanation of Fig. 23's
   differences) from the rest of the reduction;
-* ``targets``: the issue's targets, measured, each with ``met`` true/false.
+* ``targets``: the agreement targets (:data:`TARGETS`), measured, each with ``met`` true/false.
 
 The figures (H_M and H_m traces over each other) and the comparison folder are drawn by
 :mod:`drivesynth.report.comparison`.

@@ -2,8 +2,9 @@
 
 A counterexample file is a small campaign TOML beside ``falsification.json``.  It refers to the same
 vehicle, requirement files, controller and scenario as the source campaign (paths relative to the
-repository root for files inside it, which a campaign resolves wherever it lies, so that a counterexample
-kept in the repository replays on any machine; absolute paths otherwise), and has one
+project root for files of the project, else to the defaults shipped with drivesynth for theirs, which a
+campaign resolves wherever it lies, so that a counterexample kept in the project replays on any machine;
+absolute paths otherwise), and has one
 ``[[sweep]]`` with the source sweep's name, the one controller and scenario, the operating point and
 every searched parameter as a grid of one value: absolute for a number (written with ``repr``, exact),
 ``{ factor = [f] }`` for a list-valued vehicle entry (a campaign varies lists only relatively; the

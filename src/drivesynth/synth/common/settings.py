@@ -110,9 +110,10 @@ def load_settings_file(model: type[SettingsT], path: str | os.PathLike[str] | No
     model : type
         The settings model (a :class:`~drivesynth.spec.common.SpecModel`) of the kind.
     path : str, os.PathLike or None
-        The settings file; None for the kind's default (``default_rel`` in the repository).
+        The settings file; None for the kind's default (``default_rel`` of the project, else the one shipped
+        with drivesynth).
     default_rel : Path
-        The default file relative to the repository.
+        The default file relative to a project.
 
     Returns
     -------
@@ -135,7 +136,7 @@ def as_settings(model: type[SettingsT], settings: Any, default_rel: Path, source
         Validated settings (returned as they are), their content as a dict (validated, errors labelled
         ``source``), a settings file, or None for the kind's default file.
     default_rel : Path
-        The default settings file relative to the repository.
+        The default settings file relative to a project (of the project, else the one shipped with drivesynth).
     source : str
         The label of a dict's validation errors.
 

@@ -163,7 +163,7 @@ def default_settings_path() -> Path:
     Returns
     -------
     Path
-        controllers/settings/lqr.toml of the repository (of the working directory without one).
+        controllers/settings/lqr.toml of the project, else the one shipped with drivesynth.
     """
     return kind_settings_path(SETTINGS_REL)
 

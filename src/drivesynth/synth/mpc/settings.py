@@ -192,7 +192,7 @@ def default_settings_path() -> Path:
     Returns
     -------
     Path
-        controllers/settings/mpc.toml of the repository (of the working directory without one).
+        controllers/settings/mpc.toml of the project, else the one shipped with drivesynth.
     """
     return kind_settings_path(DEFAULT_SETTINGS_REL)
 

@@ -223,7 +223,8 @@ def load_shift_settings(path=None) -> ShiftSettings:
     Parameters
     ----------
     path : str or os.PathLike, optional
-        The settings file; default controllers/settings/shift.toml of the repository.
+        The settings file; default controllers/settings/shift.toml of the project, else the one shipped with
+        drivesynth.
 
     Returns
     -------
@@ -246,7 +247,8 @@ def load_launch_settings(path=None) -> LaunchSettings:
     Parameters
     ----------
     path : str or os.PathLike, optional
-        The settings file; default controllers/settings/launch.toml of the repository.
+        The settings file; default controllers/settings/launch.toml of the project, else the one shipped with
+        drivesynth.
 
     Returns
     -------
