@@ -273,3 +273,14 @@ def test_python_controller_runs_the_same_law_on_the_exact_path(veh):
     np.testing.assert_allclose(b.u_command, a.u_command, rtol=0, atol=1e-9)
     np.testing.assert_allclose(b["omega_e"], a["omega_e"], rtol=0, atol=1e-8)
     assert b.counters["exact_steps"] == a.counters["exact_steps"]
+
+
+def test_simulate_offers_the_exact_path_on_the_detailed_model_only(capsys):
+    from drivesynth.cli import main
+
+    assert main(["simulate", "--scenario", "tip_in_2nd", "--method", "exact"]) == 0
+    out = capsys.readouterr().out
+    assert "energy balance" in out and "final speed" in out
+    assert main(["simulate", "--method", "exact", "--model", "Hm"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--method exact: only for the detailed model" in err[0]

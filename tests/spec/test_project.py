@@ -340,3 +340,25 @@ def test_a_design_that_would_land_outside_the_project_is_refused(tmp_path, monke
         registry.ensure_designs(camp, log=lambda _: None)
     assert "lies outside the project" in str(e.value) and "drivesynth design lqr" in str(e.value)
     assert not (tmp_path / "elsewhere").exists()
+
+
+def test_a_verification_in_a_project_names_no_path_of_this_machine(tmp_path, monkeypatch, capsys):
+    root = _project(tmp_path)
+    monkeypatch.chdir(root)
+    (root / "verification/campaigns").mkdir(parents=True)
+    (root / "verification/campaigns/one.toml").write_text(
+        '[campaign]\nname = "one"\ndescription = "two controllers on a tip-in"\nseed = 3\nvehicle = "default"\n'
+        'requirements = ["default"]\n'
+        '[controllers]\ndamper = { kind = "damper", gain = 4.0 }\nlqr = "controllers/gains/lqr_default.json"\n'
+        '[scenarios.tip_in]\nfile = "tip_in_2nd"\nclass = "tip_in"\n'
+        '[[sweep]]\nname = "s"\ncontrollers = ["damper", "lqr"]\nscenarios = ["tip_in"]\n')
+    assert main(["verify", "one"]) in (0, 1)
+    capsys.readouterr()
+    out = root / "reports" / "one"
+    for name in ("summary.json", "index.html"):
+        text = (out / name).read_text()
+        assert str(tmp_path) not in text and str(SHIPPED) not in text, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["campaign"]["source"] == "verification/campaigns/one.toml"
+    assert summary["campaign"]["vehicle"]["source"] == "specs/vehicles/default.toml"
+    assert "drivesynth verify one --case " in (out / "index.html").read_text()

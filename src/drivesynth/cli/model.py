@@ -91,6 +91,8 @@ def _check_one(p: Path, veh, args):
 
     if p.suffix.lower() == ".json":
         return _check_gain_file(p, veh)
+    if p.name == "drivesynth.toml":
+        return _check_marker(p)
     data = read_toml(p)
     others = "engine" not in data and "scenario" not in data
     if "campaign" in data and others:
@@ -106,6 +108,25 @@ def _check_one(p: Path, veh, args):
         st.check_vehicle(veh if veh is not None else _vehicle(None), str(p))   # gears and per-gear lists
         return f"{kind} design settings", []
     return _check_spec(p, veh)
+
+
+def _check_marker(p: Path):
+    """A project's marker file: its table, and the vehicle it names."""
+    from drivesynth.spec import load_vehicle
+    from drivesynth.spec.project import project_file
+
+    root = p.absolute().parent
+    proj = project_file(root)
+    from drivesynth.spec.names import VEHICLES_REL, find_file, find_named
+    from drivesynth.spec.project import defaults_root
+
+    name = proj.project.vehicle
+    hit = find_file(name, root, [root, defaults_root()]) or find_named(name, VEHICLES_REL, [root, defaults_root()])
+    if hit is None:
+        raise InputError(f"{p}: project.vehicle: no such vehicle file or name (got {name!r}); fix: give a vehicle "
+                         "name (specs/vehicles/NAME.toml of the project or shipped with drivesynth) or a path")
+    veh = load_vehicle(hit)
+    return f"project marker of {proj.project.name}, vehicle {veh.meta.name} ({hit})", []
 
 
 def _check_spec(p: Path, veh):
@@ -227,6 +248,8 @@ def cmd_simulate(args):
         from drivesynth.synth.registry import controller_for_run
 
         ctrl = controller_for_run(args.controller, base, scen, plant=veh)
+    if args.method == "exact" and args.model != "HM":
+        raise InputError("--method exact: only for the detailed model; fix: drop --model Hm or use --method fast")
     res = simulate(veh, scen, controller=ctrl, method=args.method, model=args.model)
     if args.out:
         getattr(res, _OUT_KINDS[Path(args.out).suffix.lower()])(args.out)
@@ -374,11 +397,12 @@ def add_parsers(sub) -> None:
     s.set_defaults(func=cmd_check)
 
     s = sub.add_parser("simulate", help="simulate a scenario on H_M")
-    s.add_argument("--vehicle", help="vehicle spec (default: specs/vehicles/default.toml)")
+    s.add_argument("--vehicle", help="vehicle spec or name (default: the project's vehicle, drivesynth.toml)")
     s.add_argument("--scenario", default="tip_in_2nd",
                    help="scenario file or name in specs/scenarios (default: tip_in_2nd)")
-    s.add_argument("--method", choices=("fast", "reference"), default="fast",
-                   help="fast: compiled event-locating DP5; reference: scipy solve_ivp DOP853 at 1e-10")
+    s.add_argument("--method", choices=("fast", "exact", "reference"), default="fast",
+                   help="fast: compiled event-locating DP5; exact: the per-mode exponential path (H_M only, "
+                   "docs/model.md); reference: scipy solve_ivp DOP853 at 1e-10")
     s.add_argument("--out", help="trace file: .csv (columns name[unit]) or .mat")
     s.add_argument("--events", help="event log .csv")
     s.add_argument("--plot", help="plot .png")

@@ -7,6 +7,8 @@ Exit status: 0 written, 2 bad input (nothing written).
 
 from __future__ import annotations
 
+import shlex
+
 __all__ = ["add_parsers", "cmd_init"]
 
 
@@ -14,7 +16,7 @@ def cmd_init(args) -> int:
     from drivesynth.spec.scaffold import init_project
 
     written = init_project(args.dir, vehicle=args.vehicle, name=args.name)
-    print(f"project {args.dir}: {len(written)} files; next: cd {args.dir} && drivesynth verify ci")
+    print(f"project {args.dir}: {len(written)} files; next: cd {shlex.quote(str(args.dir))} && drivesynth verify ci")
     return 0
 
 

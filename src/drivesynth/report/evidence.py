@@ -13,6 +13,7 @@ import math
 from drivesynth.report.figures import comparison_figure, trace_figure
 from drivesynth.report.markup import anchor, esc, figure, fmt, num
 from drivesynth.verify.evidence import case_evidence
+from drivesynth.verify.run import campaign_ref
 
 __all__ = ["hm_section", "section_worst", "worst_block"]
 
@@ -122,7 +123,7 @@ def worst_block(camp, cid, reqs, stored_row=None):
            f"({esc(r['class'])})</h3>",
            f'<p class="small">worst case of: {links}. Gear {r["gear"]}, {fmt(r["speed_kmh"])} km/h, '
            f"seed {ev.seed}; parameters: {esc(_params_text(ev.params))}. Replay: "
-           f"<code>{esc(f'drivesynth verify {camp.source} --case {cid} --trace case.csv')}</code>. "
+           f"<code>{esc(f'drivesynth verify {campaign_ref(camp)} --case {cid} --trace case.csv')}</code>. "
            + ("Replayed indices equal the stored ones." if same else
               "<b>Replayed indices differ from indices.csv (the code or the specs changed since the "
               "run).</b>" if same is False else "") + "</p>",

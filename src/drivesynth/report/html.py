@@ -45,7 +45,7 @@ from drivesynth.report.pool import fork_pool, run_now, submitter
 from drivesynth.report.script import SCRIPT
 from drivesynth.report.sections import section_distributions, section_energy, section_header, section_requirements
 from drivesynth.spec.names import find_file
-from drivesynth.spec.project import search_roots
+from drivesynth.spec.project import portable, search_roots
 from drivesynth.verify.evidence import model_agreement, worst_cases
 from drivesynth.verify.run import as_campaign, read_indices_csv
 
@@ -161,9 +161,10 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
             pool.shutdown(cancel_futures=True)
     parts += [worst_html, bl, hm_html, draw([SECTIONS[6]], section_energy, summary, rows, energy)]
     run = summary.get("run") or {}
-    parts.append(f'<hr><p class="small">Written by drivesynth report from {esc(dir_ / "summary.json")} and '
-                 f"{esc(dir_ / 'indices.csv')} (verification wall time {fmt(run.get('wall_s'), 3)} s; report "
-                 f"{time.perf_counter() - t0:.1f} s). Regenerate with <code>drivesynth report {esc(dir_)}</code>; "
+    shown = portable(dir_)                     # the folder relative to the project: no machine's path in the page
+    parts.append(f'<hr><p class="small">Written by drivesynth report from summary.json and indices.csv in '
+                 f"{esc(shown)} (verification wall time {fmt(run.get('wall_s'), 3)} s; report "
+                 f"{time.perf_counter() - t0:.1f} s). Regenerate with <code>drivesynth report {esc(shown)}</code>; "
                  "compare two runs with <code>drivesynth regress BASELINE.json CURRENT/summary.json</code>.</p>")
     name = summary["campaign"]["name"]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"

@@ -13,6 +13,7 @@ import pandas as pd
 from drivesynth import __version__
 from drivesynth.report.figures import boxplot_index, energy_figure
 from drivesynth.report.markup import anchor, esc, figure, fmt, sha256
+from drivesynth.spec.project import portable
 from drivesynth.verify.case_run import INDEX_KEYS
 from drivesynth.verify.cases import Context
 from drivesynth.verify.catalogue import describe, unit
@@ -111,7 +112,7 @@ def _controller_rows(c, camp) -> list[str]:
                 h = sha256(f)
             except OSError:
                 h = "(file missing)"
-            out.append(f"<tr><td>{esc(name)}</td><td>gain file</td><td><code>{esc(f)}</code></td>"
+            out.append(f"<tr><td>{esc(name)}</td><td>gain file</td><td><code>{esc(portable(f) if f else f)}</code></td>"
                        f"<td><code>{esc(h)}</code></td></tr>")
         else:
             sets = ", ".join(f"{k} = {v}" for k, v in spec.items() if k != "kind") or "-"

@@ -233,7 +233,9 @@ def load_gain_file(name: str, base: Path, roots: Sequence[Path], file: str, key:
     if p is None:
         where, fix = not_found(name, base, roots, "gain", suffix=".json")
         raise spec_error(file, key, f"gain file not found; {where}", name,
-                         f'{fix}; or give "open_loop" or an inline {{ kind = "damper", gain = K }}')
+                         f"{fix}; drivesynth verify designs a missing design's gain file from its settings in "
+                         f'controllers/settings/ (or run drivesynth design KIND); or give "open_loop" or an inline '
+                         f'{{ kind = "damper", gain = K }}')
     data = _read_json(p, file, key, name)
     check_gain_content(data, p, vehicle, file, key, name)
     data = dict(data)

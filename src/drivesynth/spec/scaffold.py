@@ -171,13 +171,13 @@ reads its files first, then the defaults shipped with drivesynth, and writes its
     {veh_file}                           the car (edit it: every number labelled S / D / E)
     specs/requirements/default.toml      the driveability requirements
     controllers/settings/*.toml          the design settings (LQR, MPC, shift and launch plans)
-    verification/campaigns/ci.toml       a small campaign (a few minutes)
+    verification/campaigns/ci.toml       a small campaign (about a hundred cases, under a minute)
     verification/campaigns/default.toml  the full campaign
 
 Commands (from this folder):
 
     drivesynth check {veh_file}          the car's spec, with plausibility warnings
-    drivesynth info                      its hybrid model: states, modes, eigenfrequencies
+    drivesynth info                      its hybrid model: continuous and discrete states, parameters
     drivesynth verify ci                 designs the missing or out-of-date gain files into
                                          controllers/gains/, verifies, writes reports/ci/
     drivesynth verify                    the same for the full campaign (reports/default/)
@@ -279,10 +279,12 @@ def init_project(folder: str | os.PathLike[str], vehicle: str | os.PathLike[str]
         raise InputError(f"{folder}: is a file, not a folder; fix: give a new or empty folder")
     src = vehicle_path(vehicle) if vehicle is not None else defaults_root() / VEHICLES_REL / "default.toml"
     veh = load_vehicle(src)                      # one line naming the key of a bad spec
+    given = name is not None
     if name is None:
         name = veh.meta.name if vehicle is not None else re.sub(r"[^A-Za-z0-9_-]", "_", root.name)
     if not PLAIN_NAME.match(name or ""):
-        raise InputError(f"--name {name!r}: must be a plain name (letters, digits, _ and -); fix: give e.g. "
+        what = f"--name {name!r}" if given else f"{src}: meta.name {name!r} (the car's name in the project)"
+        raise InputError(f"{what}: must be a plain name (letters, digits, _ and -); fix: give e.g. "
                          "--name my_car")
     veh_text = read_text(src)
     veh_text, n_sub = re.subn(r'(?m)^(\[meta\][^\[]*?^name = )"[^"]*"', rf'\1"{name}"', veh_text, count=1)

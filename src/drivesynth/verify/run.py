@@ -279,7 +279,7 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
                 e.note += f"; {cache.kept} finished cases kept for the same command with --resume"
         raise
     search_s = time.perf_counter() - t0 - wall
-    ref = _campaign_ref(camp)
+    ref = campaign_ref(camp)
     verdicts = evaluate_all(reqs, rows, ref)
     by_controller = controller_verdicts(reqs, rows, ref)
     merge(verdicts, search, replays)
@@ -306,7 +306,9 @@ def verify_campaign(campaign: Campaign | str | os.PathLike | None = None, out=No
     return v
 
 
-def _campaign_ref(camp: Campaign) -> str:
+def campaign_ref(camp: Campaign) -> str:
+    """The campaign as a command names it: its bare name when that finds it, else its path relative to the
+    project (or the shipped defaults), else the absolute path."""
     src = Path(camp.source)
     try:
         if any(src.resolve().parent == d.resolve() for d in folders(CAMPAIGNS_REL)):
@@ -389,5 +391,6 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
     }
 
 
-__all__ = ["Verification", "as_campaign", "build_summary", "check_out", "columns", "controller_verdicts", "default_out",
-           "load_campaign_requirements", "read_indices_csv", "rows_to_csv", "to_json", "verify_campaign"]
+__all__ = ["Verification", "as_campaign", "build_summary", "campaign_ref", "check_out", "columns",
+           "controller_verdicts", "default_out", "load_campaign_requirements", "read_indices_csv", "rows_to_csv",
+           "to_json", "verify_campaign"]
