@@ -362,3 +362,13 @@ def test_a_verification_in_a_project_names_no_path_of_this_machine(tmp_path, mon
     assert summary["campaign"]["source"] == "verification/campaigns/one.toml"
     assert summary["campaign"]["vehicle"]["source"] == "specs/vehicles/default.toml"
     assert "drivesynth verify one --case " in (out / "index.html").read_text()
+
+
+def test_check_reads_a_project_marker_and_the_car_it_names(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    init_project(tmp_path / "m", log=lambda _: None)
+    assert main(["check", str(tmp_path / "m" / MARKER)]) == 0
+    assert "project marker of m, vehicle m" in capsys.readouterr().out
+    (tmp_path / "m" / MARKER).write_text('[project]\nvehicle = "nosuch"\n')
+    line = _one_line_error(capsys, ["check", tmp_path / "m" / MARKER])
+    assert "project.vehicle: no such vehicle file or name" in line

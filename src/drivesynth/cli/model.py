@@ -112,19 +112,12 @@ def _check_one(p: Path, veh, args):
 
 def _check_marker(p: Path):
     """A project's marker file: its table, and the vehicle it names."""
-    from drivesynth.spec import load_vehicle
+    from drivesynth.spec import default_vehicle_path, load_vehicle
     from drivesynth.spec.project import project_file
 
     root = p.absolute().parent
     proj = project_file(root)
-    from drivesynth.spec.names import VEHICLES_REL, find_file, find_named
-    from drivesynth.spec.project import defaults_root
-
-    name = proj.project.vehicle
-    hit = find_file(name, root, [root, defaults_root()]) or find_named(name, VEHICLES_REL, [root, defaults_root()])
-    if hit is None:
-        raise InputError(f"{p}: project.vehicle: no such vehicle file or name (got {name!r}); fix: give a vehicle "
-                         "name (specs/vehicles/NAME.toml of the project or shipped with drivesynth) or a path")
+    hit = default_vehicle_path(root)          # as every command of that project finds it
     veh = load_vehicle(hit)
     return f"project marker of {proj.project.name}, vehicle {veh.meta.name} ({hit})", []
 

@@ -35,7 +35,7 @@ from drivesynth.spec.common import (
 )
 from drivesynth.spec.gears import check_gear
 from drivesynth.spec.names import VEHICLES_REL, find_file, find_named, is_bare, missing_named_file
-from drivesynth.spec.project import MARKER, find_project, project_file, search_roots
+from drivesynth.spec.project import MARKER, defaults_root, find_project, project_file, search_roots
 
 Temperature = Annotated[Num, Field(ge=-40, le=150)]
 
@@ -377,8 +377,13 @@ def vehicle_path(name: str | os.PathLike[str]) -> Path:
     return hit
 
 
-def default_vehicle_path() -> Path:
+def default_vehicle_path(root: Path | None = None) -> Path:
     """The project's vehicle (``vehicle`` in its drivesynth.toml), else the default car shipped with drivesynth.
+
+    Parameters
+    ----------
+    root : Path, optional
+        The project root (default: the project of the working directory, :func:`find_project`).
 
     Returns
     -------
@@ -390,9 +395,9 @@ def default_vehicle_path() -> Path:
     SpecError
         If the project's marker names no vehicle file or name (one line naming the marker and the fix).
     """
-    root = find_project()
+    root = find_project() if root is None else root
     name = project_file(root).project.vehicle
-    roots = search_roots()
+    roots = search_roots() if root is None else (root, defaults_root())
     hit = (find_file(name, root, roots) if root is not None else None) or find_named(name, VEHICLES_REL, roots)
     if hit is None:
         marker = (root / MARKER) if root is not None else Path(MARKER)
