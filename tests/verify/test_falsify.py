@@ -13,7 +13,7 @@ import pytest
 from verify_helpers import write
 
 from drivesynth.cli import main
-from drivesynth.spec import load_campaign
+from drivesynth.spec import campaign_path, load_campaign
 from drivesynth.spec.requirements import Requirement
 from drivesynth.verify.case_run import replay_case
 from drivesynth.verify.cases import Context, expand, sample_seed
@@ -25,11 +25,14 @@ from drivesynth.verify.falsify import (
     governing,
     normalised_margin,
     objective,
+    search_concurrency,
     search_target,
+    search_targets,
 )
 from drivesynth.verify.falsify_files import counterexample_toml
 from drivesynth.verify.falsify_space import SPEED_KEY, find_targets
 from drivesynth.verify.run import load_campaign_requirements, verify_campaign
+from drivesynth.verify.sweep import CaseRunner
 
 # A peak-jerk limit that only a corner of the box violates: low speed, light car, small backlash
 # (about 1 % of the box). The campaign's own 6 samples sit at 30 and 50 km/h and miss it.
@@ -283,6 +286,31 @@ def test_search_is_deterministic_and_spends_its_budget(fault):
     assert c.history == d.history and len(c.history) == 8
     e = search_target(t, ctx, 7, "cma", SEED, workers=1)
     assert e.runs == 7 and len(e.history) == 7
+
+
+def test_targets_searched_at_once_give_the_runs_of_one_after_the_other():
+    """Four targets of the CI campaign, CMA-ES: searched together on two workers (threads sharing one pool),
+    the runs, worst cases and histories are those of a serial search, and numpy's global generator is
+    left as it was (each search draws from its own)."""
+    camp = load_campaign(campaign_path("ci"))
+    ctx = Context.of(camp)
+    targets = [t for t in find_targets(camp, ctx, load_campaign_requirements(camp), SEED) if len(t.free) >= 2][:4]
+    assert len(targets) == 4
+    state = np.random.get_state()[1].copy()
+    with CaseRunner(ctx, workers=1) as one:
+        assert search_concurrency(one, len(targets)) == 1
+        serial = search_targets(targets, ctx, 6, "cma", SEED, one)
+    assert np.array_equal(np.random.get_state()[1], state)
+    with CaseRunner(ctx, workers=2) as two:
+        assert search_concurrency(two, len(targets)) == 4
+        order = []
+        together = search_targets(targets, ctx, 6, "cma", SEED, two, on_target=lambda r: order.append(r.target.id))
+    assert order == [t.id for t in targets]
+    for a, b in zip(serial, together):
+        assert a.target.id == b.target.id and a.runs == b.runs == 6
+        assert a.history == b.history
+        assert {k: (w.margin, w.run, w.coords) for k, w in a.worst.items()} == \
+            {k: (w.margin, w.run, w.coords) for k, w in b.worst.items()}
 
 
 # --------------------------------------------------------------------------

@@ -24,8 +24,12 @@ the search seed and the target's id (:func:`~drivesynth.verify.falsify_space.tar
 exactly ``budget`` simulated runs (a method that converges early restarts with a fresh seed until the
 budget is spent).  Every run is a :class:`~drivesynth.verify.cases.Case` run by
 :func:`~drivesynth.verify.case_run.run_case`; each batch (a random batch, a DE generation, a CMA-ES
-population) goes through :func:`drivesynth.verify.sweep.run_cases` (serially with ``workers=1``, else on
-a local process pool started for that batch, or on Dask), so the result is the same however it ran.
+population) goes to one :class:`~drivesynth.verify.sweep.CaseRunner` (serially with ``workers=1``, else
+its local process pool or Dask).  :func:`search_targets` searches several targets at once (each in its own
+thread, :func:`search_concurrency`), so that the pool always holds the populations of several targets
+instead of idling at the end of each small batch; a target's search depends only on its own runs (CMA-ES
+draws from its own generator, not numpy's global one), so the results are the same however and in
+whatever order the runs go.
 
 Each violated requirement of a target gets a counterexample campaign (:mod:`drivesynth.verify.falsify_files`)
 beside ``falsification.json``.  The output folder is written as a whole once the search is complete
@@ -36,7 +40,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,7 +65,7 @@ from drivesynth.verify.sweep import CaseRunner, Progress
 __all__ = ["DEFAULT_BUDGET", "METHODS", "NAN_FAIL", "NAN_PASS", "BudgetSpent", "Evaluator", "Falsification",
            "TargetResult", "Worst", "counterexample_texts", "counterexamples", "de_settings", "default_falsify_out",
            "falsification_summary", "falsify", "governing", "normalised_margin", "objective", "search_target",
-           "search_targets", "violations"]
+           "search_concurrency", "search_targets", "violations"]
 
 #: The search methods.
 METHODS = SEARCH_METHODS
@@ -294,8 +300,9 @@ def _search_cma(ev: Evaluator, n: int, seed: int, x0: np.ndarray | None = None) 
     A one-dimensional box is searched by :func:`_search_de` instead (the ``cma`` package's bound handling
     needs two dimensions or more).  The first start is ``x0`` (the sampling's worst case of the target, when
     given: with
-    :data:`CMA_SIGMA0_WARM`) or the centre of the box, restarts a random point; the ``cma`` package seeds
-    numpy's global generator from its ``seed`` option, which is derived from the search seed.
+    :data:`CMA_SIGMA0_WARM`) or the centre of the box, restarts a random point.  Its normal draws come from a
+    generator of its own, seeded from the search seed (not numpy's global one, which the ``cma`` package
+    would otherwise seed and draw from), so that searches running at the same time share no random stream.
     """
     if n < 2:                   # the cma package's bound handling needs two dimensions or more
         _search_de(ev, n, seed, x0)
@@ -310,8 +317,9 @@ def _search_cma(ev: Evaluator, n: int, seed: int, x0: np.ndarray | None = None) 
         rng = np.random.default_rng(ss.spawn(1)[0])
         warm = x0 is not None and not ev.result.runs
         start = rng.random(n) if ev.result.runs else (np.asarray(x0, float) if warm else np.full(n, 0.5))
-        opts = {"bounds": [-BOUND_PAD, 1.0 + BOUND_PAD], "seed": int(rng.integers(1, 2**31)), "verbose": -9,
-                "maxfevals": ev.budget - ev.result.runs}
+        gauss = np.random.default_rng(int(rng.integers(1, 2**31)))
+        opts = {"bounds": [-BOUND_PAD, 1.0 + BOUND_PAD], "verbose": -9, "maxfevals": ev.budget - ev.result.runs,
+                "randn": lambda *shape, g=gauss: g.standard_normal(shape)}
         es = cma.CMAEvolutionStrategy(start, CMA_SIGMA0_WARM if warm else CMA_SIGMA0, opts)
         while not es.stop():
             X = np.asarray(es.ask())
@@ -449,7 +457,7 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     on_target : callable, optional
         Called with each target's result as it finishes.
     progress : bool, optional
-        A progress bar per target on stderr (None: only on a terminal).
+        A progress bar over all runs on stderr (None: only on a terminal).
 
     Returns
     -------
@@ -488,10 +496,21 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     return Falsification(camp, method, seed, budget, results, summary, out_dir, [out_dir / p.name for p in files])
 
 
+def search_concurrency(runner: CaseRunner, n_targets: int) -> int:
+    """How many targets :func:`search_targets` searches at once on ``runner``: two per worker (one population
+    waiting while the other runs keeps every worker busy), one when the runner runs serially."""
+    return max(1, min(n_targets, 2 * runner.parallelism() if runner.parallelism() > 1 else 1))
+
+
 def search_targets(targets: list[Target], ctx: Context, budget: int, method: str, seed: int, runner: CaseRunner,
                    on_target: Callable[[TargetResult], None] | None = None,
                    progress: bool | None = False, starts: dict[str, np.ndarray] | None = None) -> list[TargetResult]:
-    """Search every target in turn on one runner.
+    """Search every target on one runner, :func:`search_concurrency` of them at a time.
+
+    Each target is searched by :func:`search_target` in a thread of its own; the threads only ask and tell
+    their optimisers and wait for their batches, the runs go to the runner's workers.  The results (and the
+    calls of ``on_target``) come in the order of ``targets``, and are those of searching one target after
+    the other.  An interruption or a failure stops every search at its next batch.
 
     Parameters
     ----------
@@ -504,9 +523,9 @@ def search_targets(targets: list[Target], ctx: Context, budget: int, method: str
     runner : CaseRunner
         An open runner of ``ctx``.
     on_target : callable, optional
-        Called with each target's result as it finishes.
+        Called with each target's result, in the order of ``targets``.
     progress : bool, optional
-        A progress bar per target on stderr (None: only on a terminal).
+        One progress bar over the runs of all targets on stderr (None: only on a terminal).
     starts : dict, optional
         Target id -> a start point (``x0`` of :func:`search_target`).
 
@@ -514,17 +533,48 @@ def search_targets(targets: list[Target], ctx: Context, budget: int, method: str
     -------
     list of TargetResult
     """
+    starts = starts or {}
+    bar = Progress(budget * len(targets), progress, label="search runs")
+    lock = threading.Lock()
+    stop = threading.Event()
+
+    def on_run(k: int) -> None:
+        if stop.is_set():
+            raise Interrupted("the search was stopped")
+        with lock:
+            bar.update(k)
+
+    def one(t: Target) -> TargetResult:
+        if stop.is_set():
+            raise Interrupted("the search was stopped")
+        return search_target(t, ctx, budget, method, seed, on_run=on_run, runner=runner, x0=starts.get(t.id))
+
     results: list[TargetResult] = []
-    for t in targets:
-        bar = Progress(budget, progress, label=f"runs of {t.id}")
+    width = search_concurrency(runner, len(targets))
+    if width == 1:
         try:
-            r = search_target(t, ctx, budget, method, seed, on_run=bar.update, runner=runner,
-                              x0=(starts or {}).get(t.id))
+            for t in targets:
+                results.append(one(t))
+                if on_target is not None:
+                    on_target(results[-1])
         finally:
             bar.close()
-        results.append(r)
-        if on_target is not None:
-            on_target(r)
+        return results
+    runner.ready()                         # the workers start before the threads that share them
+    pool = ThreadPoolExecutor(max_workers=width, thread_name_prefix="drivesynth-search")
+    try:
+        futs = [pool.submit(one, t) for t in targets]
+        for f in futs:
+            results.append(f.result())
+            if on_target is not None:
+                on_target(results[-1])
+    except BaseException:
+        stop.set()                         # the other searches end at their next batch
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        bar.close()
+    pool.shutdown(wait=True)
     return results
 
 

@@ -32,7 +32,7 @@ from drivesynth.verify.cases import Context, expand
 from drivesynth.verify.falsify import TargetResult, counterexample_texts, objective, search_targets, violations
 from drivesynth.verify.falsify_space import Target, find_targets
 from drivesynth.verify.inputs import load_campaign_requirements
-from drivesynth.verify.sweep import CaseRunner, Progress, run_cases
+from drivesynth.verify.sweep import CaseRunner, run_cases
 from drivesynth.verify.verdicts import case_verdicts
 
 __all__ = ["COUNTEREXAMPLES_DIR", "Replay", "Search", "merge", "merge_by_controller", "replay_counterexamples",
@@ -138,13 +138,8 @@ def run_search(camp: Campaign, ctx: Context, reqs: list[Requirements], runner: C
     seed = camp.seed if fs.seed is None else int(fs.seed)
     n = int(fs.budget if budget is None else budget)
     targets = find_targets(camp, ctx, reqs, seed) if n > 0 else []
-    bar = Progress(n * len(targets), progress, label="search runs")
-    try:
-        results = search_targets(targets, ctx, n, fs.method, seed, runner,
-                                 on_target=lambda r: (bar.update(r.runs), on_target and on_target(r)),
-                                 starts=sampled_starts(targets, rows or []))
-    finally:
-        bar.close()
+    results = search_targets(targets, ctx, n, fs.method, seed, runner, on_target=on_target, progress=progress,
+                             starts=sampled_starts(targets, rows or []))
     files = counterexample_texts(camp, results, fs.method, seed)
     for r, rid, name in violations(camp, results):
         r.worst[rid].counterexample = Path(COUNTEREXAMPLES_DIR) / name

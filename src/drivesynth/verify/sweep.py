@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -46,15 +47,20 @@ from drivesynth.verify.case_run import run_case
 from drivesynth.verify.cases import Case, Context
 
 _WORKER_CTX: Context | None = None
+#: The most cases one chunk (one hand-over to a worker) holds.
+CHUNK_MAX = 32
 
 
-def _chunks(seq: Sequence, size: int) -> list[list]:
-    return [list(seq[i:i + size]) for i in range(0, len(seq), size)]
-
-
-def _chunk_size(n: int, workers: int) -> int:
-    # about 8 chunks per worker: enough to balance, few enough to keep overhead low
-    return max(1, min(32, math.ceil(n / (8 * max(1, workers)))))
+def _chunks(seq: Sequence, workers: int) -> list[list]:
+    """Guided chunks: each about an eighth of what is left per worker (at most :data:`CHUNK_MAX` cases), so
+    that the chunks shrink towards the end and the workers finish together, while the first ones are long
+    enough that the hand-over costs little."""
+    out, i, n, w = [], 0, len(seq), 8 * max(1, workers)
+    while i < n:
+        size = max(1, min(CHUNK_MAX, math.ceil((n - i) / w)))
+        out.append(list(seq[i:i + size]))
+        i += size
+    return out
 
 
 def run_chunk(cases: list[Case], ctx: Context | None = None) -> list[dict]:
@@ -180,6 +186,7 @@ class CaseRunner:
         self._ctx_future = None
         self._pool: ProcessPoolExecutor | None = None
         self._warm = False
+        self._lock = threading.Lock()     # pool start and scatter, when several threads share the runner
 
     def __enter__(self) -> CaseRunner:
         if self.scheduler is not None and self.client is None:
@@ -189,6 +196,32 @@ class CaseRunner:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.close(abort=exc_type is not None)
+
+    def parallelism(self) -> int:
+        """How many cases run at once: the local workers, or the Dask cluster's workers."""
+        if self.client is not None:
+            return max(1, len(self.client.scheduler_info().get("workers", {})))
+        return max(1, self.workers)
+
+    def ready(self) -> None:
+        """Start the local workers now, from this thread: before other threads share the runner (a pool
+        started by one of several live threads could not fork safely).  It warms the simulator up in this
+        process first, so that the forked workers inherit it; nothing to do serially or on Dask."""
+        if self.client is not None or self.workers <= 1:
+            return
+        with self._lock:
+            if self._pool is not None:
+                return
+            if not self._warm:
+                _warm()
+                self._warm = True
+            self._start_pool()
+            self._pool.submit(int).result()     # the first task launches every worker process
+
+    def _start_pool(self) -> None:
+        mp = multiprocessing.get_context(start_method())
+        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp, initializer=_init_worker,
+                                         initargs=(self.ctx,))
 
     def close(self, abort: bool = False) -> None:
         """End the pool (at once when ``abort``: pending work cancelled, workers ended) and an own Dask client."""
@@ -251,12 +284,10 @@ class CaseRunner:
             report(rows[-1:])
             self._warm = True
             rest = cases[1:]
-        if self._pool is None:
-            mp = multiprocessing.get_context(start_method())
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=mp, initializer=_init_worker,
-                                             initargs=(self.ctx,))
-        size = _chunk_size(len(rest), self.workers)
-        futs = [self._pool.submit(run_chunk, ch) for ch in _chunks(rest, size)]
+        with self._lock:
+            if self._pool is None:
+                self._start_pool()
+        futs = [self._pool.submit(run_chunk, ch) for ch in _chunks(rest, self.workers)]
         for f in as_completed(futs):
             part = f.result()
             rows.extend(part)
@@ -266,11 +297,11 @@ class CaseRunner:
     def _run_dask(self, cases: list[Case], report: Callable[[list[dict]], None]) -> list[dict]:
         distributed = _dask()
         client = self.client
-        if self._ctx_future is None:
-            self._ctx_future = client.scatter(self.ctx, broadcast=True, hash=False)  # a fresh key: no race
+        with self._lock:
+            if self._ctx_future is None:
+                self._ctx_future = client.scatter(self.ctx, broadcast=True, hash=False)  # a fresh key: no race
         nworkers = max(1, len(client.scheduler_info().get("workers", {})))
-        size = _chunk_size(len(cases), nworkers)
-        futs = [client.submit(run_chunk, ch, self._ctx_future, pure=False) for ch in _chunks(cases, size)]
+        futs = [client.submit(run_chunk, ch, self._ctx_future, pure=False) for ch in _chunks(cases, nworkers)]
         rows: list[dict] = []
         try:
             for f in distributed.as_completed(futs):
