@@ -531,6 +531,27 @@ def test_scalar_table_lookup_is_np_interp(content):
         np.testing.assert_allclose([mpc.interp1(float(x), xp, fp) for x in xs], np.interp(xs, xp, fp), rtol=1e-14)
 
 
+def test_bounds_and_friction_offset_are_interp1_of_the_tables(content):
+    """The controller's per-sample lookups are interp1 on the gain file's tables, to the last bit: the bounds
+    at |omega_e|, and the friction table bilinear (interp1 in speed on every row, then in temperature),
+    between the knots, at them, at the clamped ends, and with the temperature changing from call to call."""
+    ctrl = mpc.controller_from_gains(content)
+    lim, m = content["limits"], content["model"]
+    ws_f, ts_f, rows = m["friction_speed"], m["friction_temperature"], m["friction_torque"]
+    knots = sorted(set(lim["floor_speed"]) | set(lim["full_load_speed"]) | set(ws_f))
+    rng = np.random.default_rng(5)
+    ws = np.concatenate([rng.uniform(-1.2 * knots[-1], 1.2 * knots[-1], 300), knots, np.negative(knots), [0.0]])
+    ts = np.concatenate([rng.uniform(ts_f[0] - 20.0, ts_f[-1] + 20.0, 30), ts_f])
+    for w in ws:
+        a = abs(float(w))
+        assert ctrl.bounds(w) == (mpc.interp1(a, lim["floor_speed"], lim["floor_torque"]),
+                                  mpc.interp1(a, lim["full_load_speed"], lim["full_load_torque"]))
+    for w, t in zip(rng.choice(ws, 2000), rng.choice(ts, 2000)):
+        a = abs(float(w))
+        tf = mpc.interp1(float(t), ts_f, [mpc.interp1(a, ws_f, row) for row in rows])
+        assert ctrl.friction_offset(w, t) == tf - (m["b_e"] * a + m["T_offset"])
+
+
 def test_tip_out_reserve_reaches_the_demand_reference(content, settings, veh):
     """The MPC's demand reference carries the tip-out reserve (the LQR's, per gear: wheel torque / ratio),
     through the same reference signals as every controller."""

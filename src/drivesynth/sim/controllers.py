@@ -374,6 +374,8 @@ class SampledController:
         self.starts = isinstance(ctrl, StartsAtRun)
         self.takes_gear = self.split or step_takes_gear(ctrl)
         ctrl.reset()
+        # optional torque limits (protocol: u_min / u_max, default unbounded), read once like the compiled loop's
+        self.lo, self.hi = getattr(ctrl, "u_min", -np.inf), getattr(ctrl, "u_max", np.inf)
 
     def command(self, k, t, y, ref_k, gear):
         """The engine torque [N m] applied over sample ``k`` (instant ``t`` [s]).
@@ -405,11 +407,13 @@ class SampledController:
             cmd = c.step(t, y, ref_k, gear=gear)
         else:
             cmd = c.step(t, y, ref_k)
-        # optional torque limits (protocol: u_min / u_max, default unbounded)
-        lo, hi = getattr(c, "u_min", -np.inf), getattr(c, "u_max", np.inf)
-        cmd = min(max(float(cmd), lo), hi)
-        self.buf[k % (self.delay + 1)] = cmd
-        ua = self.buf[(k + 1) % (self.delay + 1)] if self.delay > 0 else cmd
+        cmd, lo, hi = float(cmd), self.lo, self.hi
+        cmd = lo if lo > cmd else cmd     # min(max(cmd, lo), hi), without the builtins' argument handling
+        cmd = hi if hi < cmd else cmd
+        ua = cmd
+        if self.delay > 0:
+            self.buf[k % (self.delay + 1)] = cmd
+            ua = self.buf[(k + 1) % (self.delay + 1)]
         if self.split:
             c.update(ua)
         return ua

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -65,7 +67,8 @@ class GearQP:
     """The condensed, scaled QP of one gear (package docstring), built deterministically from the gain file.
 
     Decision U = T_e,0..N-1 / s_T.  :meth:`set_params` maps the estimate and the signals to the parameter
-    vector theta, ``q = Gq @ theta``; P and A are constant.
+    vector theta, ``q = Gq @ theta``; P and A are constant.  :meth:`first_move` is the controller's sample:
+    set_params, q and :meth:`solve` in one call.
     """
 
     def __init__(self, gd: dict, settings: MPCSettings, model: dict):
@@ -80,6 +83,7 @@ class GearQP:
         Bd = np.asarray(gd["Bd"], float)
         self.s_u = sc.torque
         self.Sx = np.array([sc.alpha_t, sc.omega_e, sc.omega_v])
+        self._Sx = tuple(self.Sx.tolist())
         self.s_d = sc.torque * r
         T_off = float(model["T_offset"])
         Si = 1.0 / self.Sx
@@ -123,8 +127,11 @@ class GearQP:
         self.u = np.empty(2 * N)
         self.l[N + 1:] = -self.du
         self.u[N + 1:] = self.du
+        self._l_T, self._u_T = self.l[:N], self.u[:N]   # the rows of the torque bounds
         self.theta = np.zeros(7)
         self.theta[6] = 1.0
+        self._theta_w, self._l_w, self._u_w = memoryview(self.theta), memoryview(self.l), memoryview(self.u)
+        self._q = np.empty(N)   # q of the last first_move
         self.prob = None
 
     def setup(self, o: OSQPSettings):
@@ -143,6 +150,7 @@ class GearQP:
         self.prob = prob
         self.warm = o.warm_start
         self.x_prev = None
+        self._status_names = {}   # OSQP status value -> its status (one to one)
         # interface "direct": the solver object behind OSQP.update / OSQP.solve (package docstring).
         self._direct = getattr(prob, "_solver", None) if o.interface == "direct" else None
         if self._direct is not None:
@@ -166,7 +174,7 @@ class GearQP:
         prob = self.prob
         S = self._direct
         if S is not None:
-            S.update_data_vec(q=qv, l=self.l, u=self.u)
+            S.update_data_vec(qv, self.l, self.u)
             if self.warm == "shift" and self.x_prev is not None:
                 xs = self.x_prev
                 S.warm_start(np.r_[xs[1:], xs[-1]], None)
@@ -203,3 +211,60 @@ class GearQP:
         self.l[N] = up - self.du
         self.u[N] = up + self.du
         return th
+
+    def first_move(self, xhat, T_d, u_prev, lo, hi):
+        """One sample of the controller: :meth:`set_params`, q = Gq theta and :meth:`solve`, element by
+        element on plain floats (the same values as theirs).
+
+        Parameters
+        ----------
+        xhat : sequence of float
+            The estimate (alpha_t [rad], omega_e [rad/s], omega_v [rad/s], d [N m]).
+        T_d, u_prev : float
+            The demand and the previous torque [N m] (u_prev within [lo, hi]).
+        lo, hi : float
+            The torque bounds [N m].
+
+        Returns
+        -------
+        u0 : float
+            The first move [N m] as OSQP gives it.
+        status_val : int
+            The OSQP status value (:data:`OSQP_SOLVED` when solved).
+        status : str
+            The OSQP status.
+        iterations : int
+        us : float
+            The time of update + solve [us].
+        """
+        th = self._theta_w           # (scalar writes through the buffers: the same doubles as numpy's)
+        s_a, s_e, s_v = self._Sx
+        s_u = self.s_u
+        th[0] = xhat[0] / s_a
+        th[1] = xhat[1] / s_e
+        th[2] = xhat[2] / s_v
+        th[3] = xhat[3] / self.s_d
+        th[4] = T_d / s_u
+        up = u_prev / s_u
+        th[5] = up
+        N = self.N
+        self._l_T.fill(lo / s_u)
+        self._u_T.fill(hi / s_u)
+        self._l_w[N] = up - self.du
+        self._u_w[N] = up + self.du
+        qv = self.Gq.dot(self.theta, self._q)      # (the BLAS product of Gq @ theta, into the q buffer)
+        S = self._direct
+        t0 = time.perf_counter()
+        if S is None or self.warm == "shift":
+            x, st, name, it = self.solve(qv)
+            return float(x[0]) * s_u, st, name, it, (time.perf_counter() - t0) * 1e6
+        S.update_data_vec(qv, self.l, self.u)
+        S.solve()
+        info = self._info
+        st = info.status_val
+        u0 = float(self._solution.x[0]) * s_u
+        it = info.iter
+        name = self._status_names.get(st)
+        if name is None:
+            name = self._status_names[st] = info.status
+        return u0, st, name, it, (time.perf_counter() - t0) * 1e6
