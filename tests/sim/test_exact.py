@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from drivesynth.models.detailed import layout as L
 from drivesynth.models.detailed import linear as LN
@@ -15,7 +16,7 @@ from drivesynth.models.detailed.hybrid import guard_values
 from drivesynth.models.detailed.params import build_params
 from drivesynth.models.detailed.rhs import rhs
 from drivesynth.sim.controllers import speed_difference_damper
-from drivesynth.sim.exact_cache import EXPM_PER_MODE, clear_caches
+from drivesynth.sim.exact_cache import CONST, EXPM_PER_MODE, NP, NSUB, NZ, ModeCache, clear_caches
 from drivesynth.sim.simulate import simulate
 from drivesynth.spec import default_vehicle_path, load_scenario, load_vehicle, scenario_path
 from drivesynth.synth.registry import load_controller
@@ -129,6 +130,64 @@ def test_dissipation_form_and_guards_match_the_model(P):
             val = off - abs(y + LN.t4_offset(n, P)) if d == LN.DIR_T_LOCKED else sg * y + off
             assert val == pytest.approx(g[slot], rel=1e-12, abs=1e-12), (mode, slot)
     assert active > 500
+
+
+def _augmented_system(P, mode):
+    """Ã of the mode (ẋ = A x + B n, ṅ_slow = r, ṙ = 0) with the rows of ∫ω_e and ∫ω_v appended, the
+    dissipation form Q on the same 28 states, and the guard directions C."""
+    ns, nch = L.NS, LN.NCH
+    A, B = np.zeros((ns, ns)), np.zeros((ns, nch))
+    LN.linear_part(P, mode, A, B)
+    At = np.zeros((NZ + 2, NZ + 2))
+    At[:ns, :ns], At[:ns, ns:ns + nch] = A, B
+    for k, ch in enumerate(LN.VARYING):
+        At[ns + ch, ns + nch + k] = 1.0
+    At[NZ, L.OMEGA_E] = At[NZ + 1, L.OMEGA_V] = 1.0
+    Qxn = np.zeros((ns + nch, ns + nch))
+    LN.dissipation_form(P, mode, Qxn)
+    Q = np.zeros_like(At)
+    Q[:ns + nch, :ns + nch] = Qxn
+    C = np.zeros((LN.NDIR, ns))
+    LN.direction_rows(P, mode, C)
+    return At, Q, C, np.hstack([A, B])
+
+
+@pytest.mark.parametrize("h", [1e-3, 5e-3])
+def test_cached_propagators_are_the_exponentials_of_the_augmented_system(P, h):
+    """Every mode's cached arrays equal scipy's expm of the augmented system taken directly: x(h), ∫ω_e and
+    ∫ω_v over the step (ET, LI) from e^{hÃ}, the guard directions at each sub-point q h / NSUB (R) from
+    e^{q h Ã / NSUB}, W_diss's form (M, MU) from Van Loan's block exponential at h, to 1e-10 of each array's
+    size. At 5 ms the sub-step needs up to three halvings before its Padé approximant (at 1 ms none)."""
+    ns, nch = L.NS, LN.NCH
+    order = list(range(ns)) + [ns + c for c in LN.VARYING] + list(range(ns + nch, NZ)) + [ns + c for c in CONST]
+    S = np.ones(NZ)
+    S[ns + nch:] = 1.0 / h          # ζ holds Δn, the augmented state r = Δn / h
+
+    def close(got, want):
+        assert np.max(np.abs(got - want)) <= 1e-10 * np.max(np.abs(want)), (mode, np.max(np.abs(got - want)))
+
+    cache = ModeCache(P, h)
+    modes = list(_modes())
+    for i, mode in enumerate(modes):
+        cache.build(LN.mode_key(mode), mode)
+        At, Q, C, AB = _augmented_system(P, mode)
+        F = scipy.linalg.expm(h * At)
+        close(cache.ET[i], (F[:ns, :NZ] * S)[:, order].T)
+        close(cache.LI[i], (F[NZ:, :NZ] * S)[:, order])
+        for q in range(1, NSUB):
+            Fq = scipy.linalg.expm((q * h / NSUB) * At)
+            close(cache.R[i, q - 1], (C @ (Fq[:ns, :NZ] * S))[:, order])
+        V = scipy.linalg.expm(h * np.block([[-At.T, Q], [np.zeros_like(At), At]]))
+        na = NZ + 2
+        M = (V[na:, na:].T @ V[:na, na:])[:NZ, :NZ] * np.outer(S, S)
+        M = (0.5 * (M + M.T))[np.ix_(order, order)]
+        close(cache.M[i], M)
+        np.testing.assert_array_equal(cache.M[i], cache.M[i].T)
+        Mpp = cache.M[i, :NP, :NP]
+        np.testing.assert_array_equal(cache.MU[i], 2.0 * np.triu(Mpp) - np.diag(np.diag(Mpp)))
+        np.testing.assert_array_equal(cache.C[i], C)
+        close(cache.CR[i], C @ AB)
+    assert cache.built == int(cache.n[0]) == len(modes) == 3 * 7 * 3 * 5
 
 
 def _controller(kind, veh):
