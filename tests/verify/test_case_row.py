@@ -53,3 +53,24 @@ def test_a_row_from_the_plant_and_its_simulation_is_the_cases_row(ci):
         kept = case_row(c, ctx, plant, res, keep=True)
         assert kept.result is res and kept.scenario is plant.scenario and kept.vehicle is plant.vehicle
         assert_rows_equal(kept.row, run_case(c, ctx).row)
+
+
+def test_cases_run_on_the_campaigns_method_and_both_methods_agree(ci, tmp_path):
+    """[campaign] method picks the integrator of every case (exact by default); the same case on the
+    exponential path and on the Dormand-Prince kernel gives the same driveability within the two paths'
+    accuracy, and a campaign that states the fast path runs on it."""
+    cases, ctx = ci
+    assert ctx.method == "exact"
+    fast_ctx = dataclasses.replace(ctx, method="fast")
+    for c in _pick(cases, ["open_loop", "damper", "mpc"], per=1):
+        exact = run_case(c, ctx, keep=True)
+        fast = run_case(c, fast_ctx, keep=True)
+        assert exact.result.method == "exact" and fast.result.method == "fast"
+        assert exact.result.counters["exact_steps"] > 0 and "exact_steps" not in fast.result.counters
+        for k in ("peak_jerk", "vdv", "first_shuffle_pp", "bl_max_impact_speed"):
+            a, b = exact.row[k], fast.row[k]
+            assert a == pytest.approx(b, rel=5e-3, abs=1e-6), (c.case_id, k, a, b)
+    text = campaign_path("ci").read_text(encoding="utf-8").replace("[campaign]\n", '[campaign]\nmethod = "fast"\n', 1)
+    f = tmp_path / "ci_fast.toml"
+    f.write_text(text.replace('"../', '"' + str(campaign_path("ci").parent.parent) + "/"), encoding="utf-8")
+    assert Context.of(load_campaign(f)).method == "fast"

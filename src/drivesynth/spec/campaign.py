@@ -162,6 +162,9 @@ class CampaignMeta(SpecModel):
     requirements: Annotated[tuple[Str, ...], Field(min_length=1)] = Field(
         default=("default",),
         description="the requirement files: names in specs/requirements/ or paths to .toml files")
+    # "exact": the exponential path (exact per mode between guards), "fast": the Dormand-Prince kernel
+    # (docs/model.md, "Numerical method")
+    method: Literal["exact", "fast"] = Field(default="exact", description="the H_M integrator of every case")
 
     @model_validator(mode="after")
     def _cross(self) -> CampaignMeta:

@@ -227,13 +227,14 @@ class CasePlant:
     P: np.ndarray                 # build_params(vehicle)
     noise: np.ndarray | None      # (n_samples, 2) sensor noise (rad/s), None when noise-free
     sensors: dict
+    method: str = "exact"         # the H_M integrator (the campaign's method)
 
     def simulate(self):
         """The case's run on H_M (:func:`drivesynth.sim.simulate.simulate`): a SimulationResult."""
         s = self.sensors
         return simulate(self.vehicle, self.scenario, controller=self.controller, y_noise=self.noise,
                         y_quant=(s.get("quant_omega_e", 0.0), s.get("quant_omega_vehicle", 0.0)),
-                        delay=int(s.get("delay", 0)), P=self.P)
+                        delay=int(s.get("delay", 0)), P=self.P, method=self.method)
 
 
 def run_case(case: Case, ctx: Context, keep: bool = False) -> CaseRun:
@@ -330,7 +331,8 @@ def case_plant(case: Case, ctx: Context) -> CasePlant:
     if vp:
         veh = veh.model_copy_with(vp, label=f"{ctx.campaign_source}: case {case.case_id}", key_prefix="")
     ctrl = build_controller(ctx.controllers[case.controller], veh, scen.initial.gear, scen.dt, reuse=True)
-    return CasePlant(scen, veh, ctrl, build_params(veh), _sensor_noise(case, scen.n_samples), case.sensors)
+    return CasePlant(scen, veh, ctrl, build_params(veh), _sensor_noise(case, scen.n_samples), case.sensors,
+                     ctx.method)
 
 
 def _sensor_noise(case: Case, n: int) -> np.ndarray | None:

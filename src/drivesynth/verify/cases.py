@@ -95,6 +95,7 @@ class Context:
     controllers: dict                 # name -> controller spec dict (kind, ...)
     campaign_source: str = "<memory>"
     plan_starts: dict = field(default_factory=dict)   # scenario name -> the plan's t_start (plan = scenarios)
+    method: str = "exact"             # the H_M integrator of every case ([campaign] method)
 
     @classmethod
     def of(cls, campaign: Campaign) -> Context:
@@ -117,7 +118,8 @@ class Context:
             else:
                 ctrls[name] = c.model_dump()
         starts = {name: p["t_start"] for name, p in campaign.plans.items()}
-        return cls(campaign.vehicle, dict(campaign.scenario_specs), ctrls, campaign.source, starts)
+        return cls(campaign.vehicle, dict(campaign.scenario_specs), ctrls, campaign.source, starts,
+                   campaign.campaign.method)
 
 
 def _spawn_key(name: str) -> int:

@@ -118,7 +118,8 @@ def counterexample_toml(camp: Campaign, target: Target, coords: dict[str, float]
              f"description = {toml_value(f'counterexample of {requirement_id}: {target.id} of campaign {camp.name}')}",
              f"seed = {int(seed)}",
              f"vehicle = {toml_value(_path(camp.vehicle.source))}",
-             f"requirements = {toml_value([_path(p) for p in camp.requirement_paths])}", "",
+             f"requirements = {toml_value([_path(p) for p in camp.requirement_paths])}",
+             f"method = {toml_value(camp.campaign.method)}", "",
              "[controllers]",
              f"{toml_key(target.controller)} = {toml_value(_controller_entry(camp, target.controller))}", "",
              f"[scenarios.{toml_key(target.scenario)}]"]

@@ -382,7 +382,7 @@ def build_summary(camp: Campaign, reqs: list[Requirements], rows: list[dict], ve
         "n_requirements": len(verdicts),
         "n_failed": n_fail,
         "requirements": verdicts,
-        "simulation": {"status": statuses},
+        "simulation": {"method": camp.campaign.method, "status": statuses},
         "evidence": {"confidence": CONFIDENCE, "operating_points": thin_operating_points(rows)},
         "indices": index_statistics(rows, INDEX_KEYS),
         "run": {"wall_s": wall, "scenarios_per_s": len(rows) / wall if wall > 0 else None,

@@ -402,7 +402,9 @@ def warm_dask(client) -> None:
 
 
 def _warm() -> bool:
-    simulate(load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd")))
+    veh, scen = load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd"))
+    for method in ("exact", "fast"):           # a campaign's cases run on one of the two (its [campaign] method)
+        simulate(veh, scen, method=method)
     return True
 
 
