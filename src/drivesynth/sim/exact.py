@@ -491,26 +491,28 @@ def run_exact(run, controller, ref, y_noise, y_quant, delay):
         u_s = run.u_sched.copy()
     buf = np.full(delay + 1, run.u_sched[0, L.U_TE])
     use_ctrl = controller is not None and inside
+    # the loop's arguments after k_end, gathered once (a controller in Python calls the loop once a sample);
+    # the cache's arrays are taken again after a build (it may have grown them)
+    head = (state, run.x, run.mode, run.mem, run.P, run.atol, run.rtol, run.work, run.cnt, run.ev, u_s, u, run.dt,
+            run.out_dt, n_sub, run.out_x, run.out_mode, run.out_mem, run.out_u, use_ctrl, A, B, C, D, E, xc, ref, yn,
+            yq, int(delay), lo, hi, hi_w, hi_T, buf, run.u_cmd)
+    args = (*head, *cache.arrays(), ecnt)
+    x, mode, cnt, dt = run.x, run.mode, run.cnt, run.dt
     k = 0
     while k < run.n:
         k_end = run.n
         if not inside:
-            y = measure(run.x, yn[k], yq)
-            u_s[k, L.U_TE] = run.u_cmd[k] = sc.command(k, k * run.dt, y, ref[k], int(run.mode[L.M_GEAR]))
+            y = measure(x, yn[k], yq)
+            gear = int(mode[L.M_GEAR])
+            u_s[k, L.U_TE] = run.u_cmd[k] = sc.command(k, k * dt, y, ref[k], gear)
             if sc.has_pressure:
-                u_s[k, L.U_PCLUTCH] = sc.pressure(k * run.dt, y, ref[k], u_s[k, L.U_PCLUTCH],
-                                                  int(run.mode[L.M_GEAR]))
+                u_s[k, L.U_PCLUTCH] = sc.pressure(k * dt, y, ref[k], u_s[k, L.U_PCLUTCH], gear)
             k_end = k + 1
-        while True:
-            rc = exact_loop(k_end, state, run.x, run.mode, run.mem, run.P, run.atol, run.rtol, run.work, run.cnt,
-                            run.ev, u_s, u, run.dt, run.out_dt, n_sub, run.out_x, run.out_mode, run.out_mem,
-                            run.out_u, use_ctrl, A, B, C, D, E, xc, ref, yn, yq, int(delay), lo, hi, hi_w, hi_T,
-                            buf, run.u_cmd, *cache.arrays(), ecnt)
-            if rc != NEED_MODE:
-                break
-            cache.build(int(state[S_KEY]), run.mode.copy())
+        while exact_loop(k_end, *args) == NEED_MODE:
+            cache.build(int(state[S_KEY]), mode.copy())
+            args = (*head, *cache.arrays(), ecnt)
         k = int(state[S_NEXT])
-        if run.cnt[K.C_STATUS] >= 2:
+        if cnt[K.C_STATUS] >= 2:
             break
     if not inside:
         run.u_sched = u_s
