@@ -169,6 +169,33 @@ def _children(pid: int) -> set[int]:
     return out
 
 
+def test_ctrl_c_while_several_targets_are_searched_at_once(tmp_path):
+    """Ctrl-C while the search threads of the CI campaign's targets wait on the pool's workers: the process
+    ends with 130 and the one line, within seconds, and leaves nothing running."""
+    out = tmp_path / "f"
+    ci = Path(__file__).resolve().parents[1] / "verification" / "campaigns" / "ci.toml"
+    proc = subprocess.Popen([sys.executable, "-m", "drivesynth.cli", "falsify", str(ci), "--budget", "200", "--method",
+                             "cma", "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while len(_children(proc.pid)) < 2:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the workers did not start"
+            time.sleep(0.1)
+        time.sleep(1.5)                    # the threads are searching
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("drivesynth: interrupted; nothing written"), err
+        assert not out.exists()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate(timeout=30)
+
+
 def test_falsify_ctrl_c_on_the_pool(tmp_path, campaign):
     """Ctrl-C (SIGINT to the process group) while worker processes run the searched cases."""
     out = tmp_path / "f"

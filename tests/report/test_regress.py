@@ -291,3 +291,22 @@ def test_fresh_ci_shape_still_passes(tmp_path, capsys):
     assert "null" in c.read_text()
     assert main(["regress", str(b), str(c)]) == 0
     assert "PASS: 0 regressed" in capsys.readouterr().out
+
+
+def test_a_change_of_integrator_is_noted(tmp_path, capsys):
+    """A baseline written on the fast path (no simulation.method: the only path then) against cases on the
+    exponential path: the comparison runs as usual and says so in one note."""
+    b, c = _synthetic(tmp_path)
+    s = json.loads(b.read_text())
+    s.setdefault("simulation", {}).pop("method", None)
+    b.write_text(json.dumps(s))
+    s = json.loads(c.read_text())
+    s.setdefault("simulation", {})["method"] = "exact"
+    c.write_text(json.dumps(s))
+    assert main(["regress", str(b), str(c)]) == 0
+    out = capsys.readouterr().out
+    assert "note: the baseline's cases ran on the fast path, these on the exact path" in out
+    s["simulation"]["method"] = "fast"
+    c.write_text(json.dumps(s))
+    assert main(["regress", str(b), str(c)]) == 0
+    assert "ran on the" not in capsys.readouterr().out

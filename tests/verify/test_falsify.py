@@ -288,6 +288,10 @@ def test_search_is_deterministic_and_spends_its_budget(fault):
     assert e.runs == 7 and len(e.history) == 7
 
 
+BUDGET_AT_ONCE = 20   # a few CMA-ES generations per target (populations of 6 in two dimensions): ask and tell
+                      # interleave across the threads
+
+
 def test_targets_searched_at_once_give_the_runs_of_one_after_the_other():
     """Four targets of the CI campaign, CMA-ES: searched together on two workers (threads sharing one pool),
     the runs, worst cases and histories are those of a serial search, and numpy's global generator is
@@ -299,15 +303,16 @@ def test_targets_searched_at_once_give_the_runs_of_one_after_the_other():
     state = np.random.get_state()[1].copy()
     with CaseRunner(ctx, workers=1) as one:
         assert search_concurrency(one, len(targets)) == 1
-        serial = search_targets(targets, ctx, 6, "cma", SEED, one)
+        serial = search_targets(targets, ctx, BUDGET_AT_ONCE, "cma", SEED, one)
     assert np.array_equal(np.random.get_state()[1], state)
     with CaseRunner(ctx, workers=2) as two:
         assert search_concurrency(two, len(targets)) == 4
         order = []
-        together = search_targets(targets, ctx, 6, "cma", SEED, two, on_target=lambda r: order.append(r.target.id))
+        together = search_targets(targets, ctx, BUDGET_AT_ONCE, "cma", SEED, two,
+                                  on_target=lambda r: order.append(r.target.id))
     assert order == [t.id for t in targets]
     for a, b in zip(serial, together):
-        assert a.target.id == b.target.id and a.runs == b.runs == 6
+        assert a.target.id == b.target.id and a.runs == b.runs == BUDGET_AT_ONCE
         assert a.history == b.history
         assert {k: (w.margin, w.run, w.coords) for k, w in a.worst.items()} == \
             {k: (w.margin, w.run, w.coords) for k, w in b.worst.items()}
@@ -343,3 +348,31 @@ def test_bad_options_exit_2_with_one_line(fault, tmp_path, capsys, args):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("drivesynth: error: ") and "fix:" in err[0]
     assert not (tmp_path / "f" / "falsification.json").exists()
+
+
+class _FailingRunner(CaseRunner):
+    """A runner whose batches of one target fail (a worker that cannot run its cases)."""
+
+    def __init__(self, ctx, bad: str, **kw):
+        super().__init__(ctx, **kw)
+        self.bad, self.runs = bad, 0
+
+    def run(self, cases, on_progress=None, on_rows=None):
+        cases = list(cases)
+        if cases and f"{cases[0].controller}/{cases[0].scenario}/g{cases[0].gear}" in self.bad:
+            raise ValueError(f"cannot run {self.bad}")
+        self.runs += len(cases)
+        return super().run(cases, on_progress, on_rows)
+
+
+def test_a_failing_search_stops_the_others_and_is_the_error():
+    """One of four targets searched at once fails at its first batch: search_targets raises that failure,
+    and the other searches stop at their next batch instead of spending their budgets first."""
+    camp = load_campaign(campaign_path("ci"))
+    ctx = Context.of(camp)
+    targets = [t for t in find_targets(camp, ctx, load_campaign_requirements(camp), SEED) if len(t.free) >= 2][:4]
+    bad = targets[-1]
+    with _FailingRunner(ctx, f"{bad.controller}/{bad.scenario}/g{bad.gear}", workers=2) as runner:
+        with pytest.raises(ValueError, match="cannot run"):
+            search_targets(targets, ctx, 200, "cma", SEED, runner)
+    assert runner.runs < 3 * 200 / 4

@@ -354,6 +354,11 @@ def check_same_campaign(baseline: dict, current: dict, bpath, cpath) -> list[str
     nb_, nc_ = baseline["campaign"].get("n_cases"), current["campaign"].get("n_cases")
     if nb_ != nc_:
         notes.append(f"note: {nb_} cases in the baseline, {nc_} now")
+    # (a summary without the entry was written on the fast path, the only one campaigns ran on then)
+    mb, mc = ((s.get("simulation") or {}).get("method", "fast") for s in (baseline, current))
+    if mb != mc:
+        notes.append(f"note: the baseline's cases ran on the {mb} path, these on the {mc} path (the two agree to "
+                     "their accuracy, not to the bit)")
     return notes
 
 

@@ -87,6 +87,7 @@ def section_header(summary, camp) -> str:
         rows.append((f"requirements '{r.get('name')}'", f"{r.get('source')} (sha256 {r.get('spec_hash')})"))
     rows.append(("cases", c.get("n_cases")))
     status = summary.get("simulation", {}).get("status", {})
+    rows.append(("H_M integrator ([campaign] method)", summary.get("simulation", {}).get("method", "fast")))
     rows.append(("simulation status", ", ".join(f"{k}: {n}" for k, n in sorted(status.items()))))
     out += [f"<tr><td>{esc(k)}</td><td><code>{esc(v)}</code></td></tr>" for k, v in rows]
     out.append("</table>")

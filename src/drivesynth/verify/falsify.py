@@ -193,6 +193,10 @@ class TargetResult:
         return [k for k, w in self.worst.items() if w.violated]
 
 
+class _Stopped(Exception):
+    """Raised in a search thread at its next batch once another search failed or the search was interrupted."""
+
+
 class BudgetSpent(Exception):
     """Raised inside an optimiser's objective when the budget is spent (the search ends there)."""
 
@@ -455,7 +459,7 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
     write : bool
         False writes nothing (counterexample texts are still made and checked).
     on_target : callable, optional
-        Called with each target's result as it finishes.
+        Called with each target's result, in the order of the targets.
     progress : bool, optional
         A progress bar over all runs on stderr (None: only on a terminal).
 
@@ -510,7 +514,8 @@ def search_targets(targets: list[Target], ctx: Context, budget: int, method: str
     Each target is searched by :func:`search_target` in a thread of its own; the threads only ask and tell
     their optimisers and wait for their batches, the runs go to the runner's workers.  The results (and the
     calls of ``on_target``) come in the order of ``targets``, and are those of searching one target after
-    the other.  An interruption or a failure stops every search at its next batch.
+    the other.  An interruption or a failure of one search stops every other search at its next batch, and
+    that failure is what this raises.
 
     Parameters
     ----------
@@ -537,17 +542,26 @@ def search_targets(targets: list[Target], ctx: Context, budget: int, method: str
     bar = Progress(budget * len(targets), progress, label="search runs")
     lock = threading.Lock()
     stop = threading.Event()
+    errors: list[BaseException] = []      # the first failure of a search thread
 
     def on_run(k: int) -> None:
         if stop.is_set():
-            raise Interrupted("the search was stopped")
+            raise _Stopped
         with lock:
             bar.update(k)
 
     def one(t: Target) -> TargetResult:
-        if stop.is_set():
-            raise Interrupted("the search was stopped")
-        return search_target(t, ctx, budget, method, seed, on_run=on_run, runner=runner, x0=starts.get(t.id))
+        try:
+            if stop.is_set():
+                raise _Stopped
+            return search_target(t, ctx, budget, method, seed, on_run=on_run, runner=runner, x0=starts.get(t.id))
+        except _Stopped:
+            raise
+        except BaseException as e:
+            with lock:
+                errors.append(e)
+            stop.set()                     # the other searches end at their next batch
+            raise
 
     results: list[TargetResult] = []
     width = search_concurrency(runner, len(targets))
@@ -565,9 +579,13 @@ def search_targets(targets: list[Target], ctx: Context, budget: int, method: str
     try:
         futs = [pool.submit(one, t) for t in targets]
         for f in futs:
-            results.append(f.result())
+            try:
+                r = f.result()
+            except _Stopped:               # stopped by another target's failure: that failure is the error
+                raise errors[0] from None
+            results.append(r)
             if on_target is not None:
-                on_target(results[-1])
+                on_target(r)
     except BaseException:
         stop.set()                         # the other searches end at their next batch
         pool.shutdown(wait=False, cancel_futures=True)
@@ -690,7 +708,7 @@ def falsification_summary(camp: Campaign, method: str, seed: int, budget: int, r
     n_bad = sum(1 for r in results if r.violated)
     return {
         "campaign": {"name": camp.name, "source": portable(camp.source), "spec_hash": camp.spec_hash,
-                     "seed": camp.seed},
+                     "seed": camp.seed, "simulation_method": camp.campaign.method},
         "method": method, "seed": seed, "budget": budget,
         "verdict": "fail" if n_bad else "pass", "n_targets": len(results), "n_violated": n_bad,
         "runs": sum(r.runs for r in results),

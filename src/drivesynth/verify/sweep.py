@@ -9,7 +9,8 @@ ran what or in which order).
 * ``workers=1``: in this process.
 * ``workers=N`` (default: all cores): a ``concurrent.futures``
   ``ProcessPoolExecutor``.  On Linux the pool forks after this process has
-  run the first case, so the workers inherit the compiled simulator instead
+  run the first case (or, for a search, warmed the campaign's integrator up:
+  :meth:`CaseRunner.ready`), so the workers inherit the compiled simulator instead
   of each loading (or, on a cold cache, compiling) it; when other threads are
   alive (forking them is unsafe) it spawns instead.
 * ``scheduler="tcp://host:8786"``: ``dask.distributed`` (install the ``dask``
@@ -35,7 +36,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures import process as _cf_process
 
 from drivesynth.base.errors import InputError
@@ -47,6 +48,8 @@ from drivesynth.verify.case_run import run_case
 from drivesynth.verify.cases import Case, Context
 
 _WORKER_CTX: Context | None = None
+#: How often [s] a wait for the pool's chunks looks whether the runner was closed meanwhile.
+WAIT_POLL_S = 0.25
 #: The most cases one chunk (one hand-over to a worker) holds.
 CHUNK_MAX = 32
 
@@ -187,6 +190,7 @@ class CaseRunner:
         self._pool: ProcessPoolExecutor | None = None
         self._warm = False
         self._lock = threading.Lock()     # pool start and scatter, when several threads share the runner
+        self._closed = False
 
     def __enter__(self) -> CaseRunner:
         if self.scheduler is not None and self.client is None:
@@ -213,7 +217,7 @@ class CaseRunner:
             if self._pool is not None:
                 return
             if not self._warm:
-                _warm()
+                _warm((self.ctx.method,))
                 self._warm = True
             self._start_pool()
             self._pool.submit(int).result()     # the first task launches every worker process
@@ -224,7 +228,9 @@ class CaseRunner:
                                          initargs=(self.ctx,))
 
     def close(self, abort: bool = False) -> None:
-        """End the pool (at once when ``abort``: pending work cancelled, workers ended) and an own Dask client."""
+        """End the pool (at once when ``abort``: pending work cancelled, workers ended) and an own Dask client.
+        A closed runner runs nothing more: a thread still holding it gets :class:`RunnerClosed`."""
+        self._closed = True
         if self._pool is not None:
             if abort:
                 _end_pool(self._pool)
@@ -259,6 +265,8 @@ class CaseRunner:
         list of dict
         """
         cases = list(cases)
+        if self._closed:
+            raise RunnerClosed("the runner is closed")
         report = _reporter(on_progress, on_rows)
         if self.client is not None:
             rows = self._run_dask(cases, report)
@@ -285,13 +293,22 @@ class CaseRunner:
             self._warm = True
             rest = cases[1:]
         with self._lock:
+            if self._closed:
+                raise RunnerClosed("the runner is closed")
             if self._pool is None:
                 self._start_pool()
-        futs = [self._pool.submit(run_chunk, ch) for ch in _chunks(rest, self.workers)]
-        for f in as_completed(futs):
-            part = f.result()
-            rows.extend(part)
-            report(part)
+            pool = self._pool
+        pending = {pool.submit(run_chunk, ch) for ch in _chunks(rest, self.workers)}
+        while pending:
+            # (not as_completed: a pool shut down with cancel_futures leaves its futures cancelled without
+            # waking their waiters, and a thread of a search would wait for ever)
+            done, pending = wait(pending, timeout=WAIT_POLL_S, return_when=FIRST_COMPLETED)
+            for f in done:
+                part = f.result()
+                rows.extend(part)
+                report(part)
+            if self._closed or any(f.cancelled() for f in pending):
+                raise CancelledError("the runner was closed while its cases ran")
         return rows
 
     def _run_dask(self, cases: list[Case], report: Callable[[list[dict]], None]) -> list[dict]:
@@ -312,6 +329,10 @@ class CaseRunner:
             client.cancel(futs)          # nothing left running on the cluster for this run
             raise
         return rows
+
+
+class RunnerClosed(RuntimeError):
+    """A batch given to a :class:`CaseRunner` after it was closed (a search thread that outlived its runner)."""
 
 
 def _dask():
@@ -401,11 +422,13 @@ def warm_dask(client) -> None:
     client.run(_warm)
 
 
-def _warm() -> bool:
+def _warm(methods: Sequence[str] = ("exact", "fast")) -> bool:
+    """Load (or compile) the integrators a campaign's cases run on (its [campaign] method)."""
     veh, scen = load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd"))
-    for method in ("exact", "fast"):           # a campaign's cases run on one of the two (its [campaign] method)
+    for method in methods:
         simulate(veh, scen, method=method)
     return True
 
 
-__all__ = ["CaseRunner", "Progress", "connect", "default_workers", "run_cases", "run_chunk", "warm_dask"]
+__all__ = ["CaseRunner", "Progress", "RunnerClosed", "connect", "default_workers", "run_cases", "run_chunk",
+           "warm_dask"]
