@@ -64,7 +64,7 @@ NEED_MODE = 1
 
 @njit_leaf
 def _lookup(keys, n, key):
-    for i in range(n):
+    for i in range(min(n, keys.shape[0])):     # (a cache grown by another thread: these are its old arrays)
         if keys[i] == key:
             return i
     return -1

@@ -44,6 +44,7 @@ visited per scenario, each built once.
 from __future__ import annotations
 
 import hashlib
+import threading
 
 import numpy as np
 
@@ -356,6 +357,7 @@ class ModeCache:
         self.h = float(h)
         self.n = np.zeros(1, dtype=np.int64)
         self.built = 0
+        self._lock = threading.Lock()
         self._alloc(_CAPACITY)
 
     def _alloc(self, cap):
@@ -380,14 +382,17 @@ class ModeCache:
     def build(self, key: int, mode: np.ndarray) -> None:
         """Compute and store the propagators of ``mode`` (its :func:`~drivesynth.models.detailed.linear.mode_key`
         is ``key``)."""
-        i = int(self.n[0])
-        if i >= self.keys.shape[0]:
-            self._alloc(2 * self.keys.shape[0])
-        _build(self.P, np.ascontiguousarray(mode, np.int64), self.h, i, self.ET, self.M, self.MU, self.LI, self.R,
-               self.C, self.CR)
-        self.keys[i] = key
-        self.n[0] = i + 1
-        self.built += 1
+        with self._lock:      # (threads sharing a process, e.g. a Dask worker with several: one builder at a time)
+            i = int(self.n[0])
+            if key in self.keys[:i]:
+                return        # built by another thread meanwhile
+            if i >= self.keys.shape[0]:
+                self._alloc(2 * self.keys.shape[0])
+            _build(self.P, np.ascontiguousarray(mode, np.int64), self.h, i, self.ET, self.M, self.MU, self.LI,
+                   self.R, self.C, self.CR)
+            self.keys[i] = key          # the entry's arrays are complete before its key and the count show it
+            self.n[0] = i + 1
+            self.built += 1
 
     def arrays(self):
         """The arrays the compiled loop reads, in its argument order."""
