@@ -48,6 +48,7 @@ from drivesynth.spec.names import find_file
 from drivesynth.spec.project import portable, search_roots
 from drivesynth.verify.evidence import model_agreement, worst_cases
 from drivesynth.verify.run import as_campaign, read_indices_csv
+from drivesynth.verify.sweep import warm_integrators
 
 __all__ = ["SECTIONS", "build_report", "missing_section", "write_report"]
 
@@ -146,6 +147,8 @@ def build_report(dir_, campaign=None, compare_models: bool = True, workers: int 
         # the first worst case here, before any fork: it loads the compiled simulator once, and the
         # workers inherit it (a cold worker spends seconds on that, many times a worst case's replay)
         worst_f = [run_now(worst_block, camp, *worst[0])] if worst else []
+        if compare:
+            warm_integrators(("fast",))      # the comparison's H_M runs (the worst cases run on the campaign's)
         pool = fork_pool(workers, n_tasks=len(worst) + (3 if compare else 0))
         submit = submitter(pool)
         worst_f += [submit(worst_block, camp, *w) for w in worst[1:]]

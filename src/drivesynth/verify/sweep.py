@@ -217,7 +217,7 @@ class CaseRunner:
             if self._pool is not None:
                 return
             if not self._warm:
-                _warm((self.ctx.method,))
+                warm_integrators((self.ctx.method,))
                 self._warm = True
             self._start_pool()
             self._pool.submit(int).result()     # the first task launches every worker process
@@ -419,11 +419,12 @@ def _probe(scheduler: str, timeout: float = PROBE_TIMEOUT_S) -> None:
 
 def warm_dask(client) -> None:
     """Load (or compile) the simulator on every Dask worker."""
-    client.run(_warm)
+    client.run(warm_integrators)
 
 
-def _warm(methods: Sequence[str] = ("exact", "fast")) -> bool:
-    """Load (or compile) the integrators a campaign's cases run on (its [campaign] method)."""
+def warm_integrators(methods: Sequence[str] = ("exact", "fast")) -> bool:
+    """Load (or compile) H_M's integrators ``methods`` in this process: before a fork, so that the children
+    inherit them instead of each loading or compiling them."""
     veh, scen = load_vehicle(default_vehicle_path()), load_scenario(scenario_path("tip_in_2nd"))
     for method in methods:
         simulate(veh, scen, method=method)
@@ -431,4 +432,4 @@ def _warm(methods: Sequence[str] = ("exact", "fast")) -> bool:
 
 
 __all__ = ["CaseRunner", "Progress", "RunnerClosed", "connect", "default_workers", "run_cases", "run_chunk",
-           "warm_dask"]
+           "warm_dask", "warm_integrators"]
