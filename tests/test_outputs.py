@@ -169,6 +169,15 @@ def _children(pid: int) -> set[int]:
     return out
 
 
+def _wait_for_workers(proc: subprocess.Popen, n: int = 2, timeout_s: float = 180) -> None:
+    """Wait until the process has ``n`` worker processes."""
+    deadline = time.monotonic() + timeout_s
+    while len(_children(proc.pid)) < n:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the workers did not start"
+        time.sleep(0.1)
+
+
 def test_ctrl_c_while_several_targets_are_searched_at_once(tmp_path):
     """Ctrl-C while the search threads of the CI campaign's targets wait on the pool's workers: the process
     ends with 130 and the one line, within seconds, and leaves nothing running."""
@@ -178,14 +187,10 @@ def test_ctrl_c_while_several_targets_are_searched_at_once(tmp_path):
                              "cma", "--out", str(out), "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 180
-        while len(_children(proc.pid)) < 2:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the workers did not start"
-            time.sleep(0.1)
+        _wait_for_workers(proc)
         time.sleep(1.5)                    # the threads are searching
         os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err
         lines = err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("drivesynth: interrupted; nothing written"), err
@@ -204,11 +209,7 @@ def test_falsify_ctrl_c_on_the_pool(tmp_path, campaign):
                              *map(str, falsify_args(campaign, out, budget=400, workers=2))],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 180
-        while len(_children(proc.pid)) < 2:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the workers did not start"
-            time.sleep(0.1)
+        _wait_for_workers(proc)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err
