@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gear_variants import DEFAULT, RATIOS, variant
 
 from drivesynth.base.errors import InputError, SpecError
 from drivesynth.base.signal import lowpass_zero_phase
@@ -15,24 +16,9 @@ from drivesynth.models.detailed import layout as L
 from drivesynth.reduction import reduce
 from drivesynth.sim.controllers import LinearController, speed_difference_damper
 from drivesynth.sim.simulate import simulate
-from drivesynth.spec import Scenario, Vehicle, default_vehicle_path, load_vehicle
+from drivesynth.spec import Scenario, default_vehicle_path, load_vehicle
 
-DEFAULT = load_vehicle(default_vehicle_path())
 DIESEL_PATH = default_vehicle_path().parent / "c_segment_diesel.toml"
-
-RATIOS = {
-    4: [3.25, 1.81, 1.21, 0.86],
-    6: [3.25, 1.95, 1.35, 1.03, 0.83, 0.69],
-    8: [4.70, 3.14, 2.11, 1.67, 1.29, 1.00, 0.84, 0.67],
-}
-
-
-def variant(n: int) -> Vehicle:
-    """The default car with an ``n``-speed gearbox."""
-    d = DEFAULT.model_dump(mode="json")
-    d["gearbox"]["ratios"] = RATIOS[n]
-    d["meta"]["name"] = f"default_{n}speed"
-    return Vehicle.from_dict(d, source=f"<{n}-speed variant>")
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from gear_variants import DEFAULT, RATIOS, variant
 
 from drivesynth.base.errors import SpecError
 from drivesynth.models.detailed import describe
@@ -18,7 +19,6 @@ from drivesynth.models.detailed.describe import discrete_state_count
 from drivesynth.models.reduced.reduction import analytic, parallel
 from drivesynth.spec import (
     Scenario,
-    Vehicle,
     default_vehicle_path,
     load_campaign,
     load_scenario,
@@ -28,25 +28,9 @@ from drivesynth.spec import (
 from drivesynth.spec.gears import gear_name
 from drivesynth.spec.project import defaults_root
 
-DEFAULT = load_vehicle(default_vehicle_path())
 DIESEL_PATH = defaults_root() / "specs" / "vehicles" / "c_segment_diesel.toml"
 if not DIESEL_PATH.is_file():        # the repository's own copy
     DIESEL_PATH = default_vehicle_path().parent / "c_segment_diesel.toml"
-
-#: forward gear ratios of 4-, 6- and 8-speed variants of the default car (input / output speed)
-RATIOS = {
-    4: [3.25, 1.81, 1.21, 0.86],
-    6: [3.25, 1.95, 1.35, 1.03, 0.83, 0.69],
-    8: [4.70, 3.14, 2.11, 1.67, 1.29, 1.00, 0.84, 0.67],
-}
-
-
-def variant(n: int) -> Vehicle:
-    """The default car with an ``n``-speed gearbox (:data:`RATIOS`)."""
-    d = DEFAULT.model_dump(mode="json")
-    d["gearbox"]["ratios"] = RATIOS[n]
-    d["meta"]["name"] = f"default_{n}speed"
-    return Vehicle.from_dict(d, source=f"<{n}-speed variant>")
 
 
 def one_line(exc_info) -> str:
