@@ -503,7 +503,8 @@ def falsify(campaign: Campaign | str | os.PathLike | None, budget: int = DEFAULT
 def search_concurrency(runner: CaseRunner, n_targets: int) -> int:
     """How many targets :func:`search_targets` searches at once on ``runner``: two per worker (one population
     waiting while the other runs keeps every worker busy), one when the runner runs serially."""
-    return max(1, min(n_targets, 2 * runner.parallelism() if runner.parallelism() > 1 else 1))
+    n = runner.parallelism()
+    return max(1, min(n_targets, 2 * n if n > 1 else 1))
 
 
 def search_targets(targets: list[Target], ctx: Context, budget: int, method: str, seed: int, runner: CaseRunner,
